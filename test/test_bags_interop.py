@@ -1,18 +1,41 @@
-"""Every kind of bag BagWriter writes — plain, zstd, lz4, split, recovered after SIGKILL,
-and one recorded by the real node graph — is read completely by independent readers:
+"""Every kind of bag this project writes is read completely by independent readers:
 rosbags (on the folder, with the project's message types registered from their .msg
-files), mcap's own reader, mcap_ros2's decoder, and ``pymcap-cli doctor`` finds no error.
+files), mcap's own reader, mcap_ros2's decoder, and ``pymcap-cli doctor`` finds no error
+(nor, except on the graph's recording, any warning). The kinds covered:
+
+- BagWriter: plain, zstd, lz4, split by size, split by duration, recovered after SIGKILL;
+- a recording by the real node graph;
+- the published-data converter (``flapping-sil import-dataverse``, bags/dataverse.py):
+  two runs of test_dataverse's synthetic flights, zstd, and lz4 without a frequency log
+  (NaN set-point frequencies);
+- batch-engine exports (bags/export.py ``export_run``) of a short flight: uncompressed in
+  small chunks, lz4 (zstd: the reference bags);
+- the 18 reference bags shipped under bags/<scenario>/<variant>/ (``flapping-sil
+  reproduce``, zstd), exactly those in docs/reproduction.md's table.
+
+The BagWriter and graph bags are compared with test_bags_writer's ``fingerprint`` (the
+values its synthetic messages carry). The others, whose topics and types fingerprint does
+not know, with :func:`check_all_fields_everywhere`: metadata.yaml's counts are what every
+reader finds, the readers name the same types, and rosbags and mcap_ros2 decode every
+field of every message (:func:`fields`, by name, each from its own type definition:
+rosbags' typestore, the ``ros2msg`` schema stored in the bag) to the same value; each
+test also checks some values against what was written (the flight, the batch arrays).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
-from functools import lru_cache
+import re
 import subprocess
 import sys
+import tempfile
+import threading
+from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
@@ -22,10 +45,13 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from flapping_sil.bags.reader import read_metadata
 from flapping_sil.bags.recover import recover
 from test_bags_writer import TICK_HZ, expected, fingerprint, killed_recording, record
+from test_dataverse import cells, flight, save
 
 ROOT = Path(__file__).resolve().parents[1]
 PYMCAP_CLI = Path(sys.executable).with_name("pymcap-cli")
 TICKS = 450             # 0.88 s of the graph: 3 files when split
+
+Values = Callable[[str, Any], tuple]
 
 
 @lru_cache(maxsize=1)
@@ -39,28 +65,123 @@ def typestore() -> Any:
     return store
 
 
-def read_with_rosbags(bag: Path) -> dict[str, list[tuple]]:
+# ------------------------------------------------------------------ every field, by name
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+
+
+def _field_names(m: Any) -> tuple[str, ...]:
+    """A decoded message's fields in definition order: for rosbags those of its type in
+    the typestore (its dataclass also lists the constants), for mcap_ros2 the
+    ``__slots__`` it gives each class it builds from the bag's schema (the fields only)."""
+    cls = type(m)
+    names = _FIELD_NAMES.get(cls)
+    if names is None:
+        if dataclasses.is_dataclass(cls):
+            names = tuple(name for name, _ in typestore().fielddefs[m.__msgtype__][1])
+        else:
+            names = tuple(cls.__slots__)
+        _FIELD_NAMES[cls] = names
+    return names
+
+
+class _NaN:
+    """The mark a NaN is compared as (NaN != NaN, so a float NaN would never match)."""
+
+    def __repr__(self) -> str:
+        return "NaN"
+
+
+NAN = _NaN()
+
+
+def _float(x: float) -> Any:
+    return NAN if x != x else x
+
+
+def _value(v: Any) -> Any:
+    kind = type(v)
+    if kind is float:
+        return NAN if v != v else v
+    if kind is int or kind is str or kind is bool:
+        return v
+    if kind is np.ndarray or kind.__name__ == "array":      # rosbags' numpy arrays, array.array
+        items = v.tolist()
+        return tuple(map(_float, items)) if items and type(items[0]) is float else tuple(items)
+    if kind is list or kind is tuple:
+        return tuple(map(_value, v))
+    if kind is bytes or kind is bytearray or kind is memoryview:
+        return tuple(v)
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.floating):
+        return _float(float(v))
+    return fields(v)
+
+
+def fields(m: Any) -> tuple:
+    """Every field of a decoded message, recursively, as ((name, value), ...): the same for
+    the message decoded by rosbags and by mcap_ros2 when both read the same values under
+    the same field names (arrays as tuples, NaN as :data:`NAN`)."""
+    return tuple((name, _value(getattr(m, name))) for name in _field_names(m))
+
+
+def all_fields(_topic: str, m: Any) -> tuple:
+    return fields(m)
+
+
+def field(values: tuple, path: str) -> Any:
+    """One field of :func:`fields`' result by dotted path: ``field(v, "header.stamp.sec")``."""
+    for name in path.split("."):
+        values = dict(values)[name]
+    return values
+
+
+# ------------------------------------------------------------------------------ readers
+def read_with_rosbags(bag: Path, values: Values = fingerprint, types: dict[str, str] | None = None
+                      ) -> dict[str, list[tuple]]:
+    """Per topic, ``values`` of every message rosbags reads; its topic -> type in ``types``."""
     store = typestore()
     out: dict[str, list[tuple]] = {}
     with Reader(bag) as reader:
+        if types is not None:
+            types.update({c.topic: c.msgtype for c in reader.connections})
         for connection, _, raw in reader.messages():
             out.setdefault(connection.topic, []).append(
-                fingerprint(connection.topic, store.deserialize_cdr(raw, connection.msgtype)))
+                values(connection.topic, store.deserialize_cdr(raw, connection.msgtype)))
     return out
 
 
-def read_with_mcap(bag: Path) -> tuple[dict[str, int], dict[str, list[tuple]]]:
+def read_with_mcap(bag: Path, values: Values = fingerprint) -> tuple[dict[str, int], dict[str, list[tuple]]]:
     """Counts from mcap's seeking reader and values from mcap_ros2's decoder, file by file."""
     counts: dict[str, int] = {}
-    values: dict[str, list[tuple]] = {}
+    decoded: dict[str, list[tuple]] = {}
     for name in read_metadata(bag)["relative_file_paths"]:
         with open(bag / name, "rb") as f:
             reader = make_reader(f)
             for _, channel, _ in reader.iter_messages(log_time_order=True):
                 counts[channel.topic] = counts.get(channel.topic, 0) + 1
         for m in read_ros2_messages(str(bag / name)):
-            values.setdefault(m.channel.topic, []).append(fingerprint(m.channel.topic, m.ros_msg))
-    return counts, values
+            decoded.setdefault(m.channel.topic, []).append(values(m.channel.topic, m.ros_msg))
+    return counts, decoded
+
+
+def mcap_types(bag: Path) -> dict[str, str]:
+    """Topic -> type as the schemas in the bag's MCAP files name it."""
+    schemas: dict[str, str] = {}
+    for name in read_metadata(bag)["relative_file_paths"]:
+        with open(bag / name, "rb") as f:
+            summary = make_reader(f).get_summary()
+        assert summary is not None, f"{bag / name}: no summary section"
+        schemas.update({c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()})
+    return schemas
+
+
+def listed_types(bag: Path) -> dict[str, str]:
+    """Topic -> type as metadata.yaml lists it."""
+    return {t["topic_metadata"]["name"]: t["topic_metadata"]["type"]
+            for t in read_metadata(bag)["topics_with_message_count"]}
 
 
 def doctor(path: Path) -> dict[str, Any]:
@@ -71,6 +192,83 @@ def doctor(path: Path) -> dict[str, Any]:
     summary = next(line for line in lines if line["type"] == "summary")
     findings = [line for line in lines if line["type"] == "finding" and line["severity"] != "info"]
     return {"rc": proc.returncode, "summary": summary, "findings": findings}
+
+
+# pymcap-cli's own command line (its cyclopts app, the one the executable runs), fed many
+# files in one process: the executable spends 0.7 s importing before each file's 0.5 s.
+_DOCTOR_MANY = """
+import json, sys
+from pymcap_cli.cli import app
+for path in sys.argv[1:]:
+    try:
+        rc = app(["doctor", "--format", "jsonl", path], result_action="return_value")
+    except SystemExit as exc:
+        rc = exc.code
+    print(json.dumps({"type": "exit", "path": path, "rc": rc}), flush=True)
+"""
+
+
+class Doctor:
+    """``pymcap-cli doctor`` on each of many files, in one background process started at
+    once; :meth:`result` waits for one file's result only."""
+
+    def __init__(self, paths: list[Path], timeout_s: float = 300.0) -> None:
+        self._stderr = tempfile.TemporaryFile("w+")
+        self.proc = subprocess.Popen([sys.executable, "-c", _DOCTOR_MANY, *map(str, paths)],
+                                     stdout=subprocess.PIPE, stderr=self._stderr, text=True)
+        self._watchdog = threading.Timer(timeout_s, self.proc.kill)
+        self._watchdog.daemon = True
+        self._watchdog.start()
+        self._done: dict[str, dict[str, Any]] = {}
+        self._summary: dict[str, Any] | None = None
+        self._findings: list[dict[str, Any]] = []
+
+    def result(self, path: Path) -> dict[str, Any]:
+        """As :func:`doctor`: exit code, JSON summary (None if doctor failed before writing
+        one) and the findings above info level."""
+        key = str(path)
+        while key not in self._done:
+            text = self.proc.stdout.readline()
+            if not text:
+                self.proc.wait()
+                self._stderr.seek(0)
+                raise AssertionError(f"doctor ended (exit {self.proc.returncode}) before {key}: "
+                                     f"{self._stderr.read()[-3000:]}")
+            if not text.startswith("{"):
+                continue
+            line = json.loads(text)
+            if line["type"] == "finding" and line["severity"] != "info":
+                self._findings.append(line)
+            elif line["type"] == "summary":
+                self._summary = line
+            elif line["type"] == "exit":
+                self._done[line["path"]] = {"rc": line["rc"], "summary": self._summary, "findings": self._findings}
+                self._summary, self._findings = None, []
+        return self._done[key]
+
+    def stop(self) -> None:
+        """End the process if it still runs (a test failed before reading all results)."""
+        self._watchdog.cancel()
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait()
+        self.proc.stdout.close()
+        self._stderr.close()
+
+
+def bag_files(bag: Path) -> list[Path]:
+    return [bag / name for name in read_metadata(bag)["relative_file_paths"]]
+
+
+def assert_doctor_clean(bag: Path, doctored: Doctor) -> None:
+    """doctor on every file of the bag: exit 0, no error, no warning, and as many
+    messages as metadata.yaml lists for the file."""
+    listed = {f["path"]: f["message_count"] for f in read_metadata(bag)["files"]}
+    for path in bag_files(bag):
+        result = doctored.result(path)
+        assert result["rc"] == 0 and result["summary"] and result["summary"]["errors"] == 0, result
+        assert result["summary"]["warnings"] == 0, result["findings"]
+        assert result["summary"]["messages"] == listed[path.name], (path, result["summary"])
 
 
 def check_everywhere(bag: Path, want: dict[str, list[tuple]]) -> None:
@@ -88,6 +286,41 @@ def check_everywhere(bag: Path, want: dict[str, list[tuple]]) -> None:
         assert result["summary"]["warnings"] == 0, result["findings"]
 
 
+def check_all_fields_everywhere(bag: Path, doctored: Doctor | None = None) -> dict[str, list[tuple]]:
+    """A bag of any topics and types: metadata.yaml's counts (total, per topic, per file)
+    are what rosbags, mcap and mcap_ros2 find; the three name the same type per topic;
+    rosbags and mcap_ros2 decode every field of every message to the same value; doctor
+    (``doctored``, if started earlier on the bag's files) is clean. Returns the messages'
+    :func:`fields` per topic, in log-time order."""
+    own = doctored is None
+    doctored = doctored or Doctor(bag_files(bag))        # runs while the readers read
+    try:
+        info = read_metadata(bag)
+        listed = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+        rosbags_types: dict[str, str] = {}
+        got = read_with_rosbags(bag, all_fields, rosbags_types)
+        found = {t: len(v) for t, v in got.items()}
+        assert found == {t: n for t, n in listed.items() if n}
+        assert info["message_count"] == sum(found.values()) == sum(f["message_count"] for f in info["files"])
+        counts, values = read_with_mcap(bag, all_fields)
+        assert counts == found
+        assert {t: len(v) for t, v in values.items()} == found
+        for topic, messages in got.items():       # topic by topic, so a failure names one message
+            for k, (a, b) in enumerate(zip(messages, values[topic])):
+                assert a == b, f"{bag}: {topic} message {k}: rosbags {a} != mcap_ros2 {b}"
+        assert rosbags_types == mcap_types(bag) == listed_types(bag)
+        assert_doctor_clean(bag, doctored)
+    finally:
+        if own:
+            doctored.stop()
+    return got
+
+
+def stamps(messages: list[tuple]) -> list[int]:
+    return [field(m, "header.stamp.sec") * 10**9 + field(m, "header.stamp.nanosec") for m in messages]
+
+
+# ------------------------------------------------------------------------- BagWriter, graph
 @pytest.mark.parametrize("options", [
     {},
     {"compression": "zstd"},
@@ -131,3 +364,156 @@ def test_bag_recorded_by_the_node_graph_reads_everywhere(tmp_path: Path) -> None
     assert listed["/imu"] > 1000
     for name in info["relative_file_paths"]:
         assert doctor(bag / name)["summary"]["errors"] == 0
+
+
+# ------------------------------------------------------------------ published-data converter
+@pytest.mark.parametrize("compression, nan_frequency", [
+    ("zstd", False),
+    ("lz4", True),
+], ids=["zstd", "lz4-nan-frequency"])
+def test_converted_flight_bags_read_completely_everywhere(tmp_path: Path, compression: str,
+                                                          nan_frequency: bool) -> None:
+    from flapping_sil.bags.dataverse import import_dataverse
+
+    a, b = flight(1.0, seed=1), flight(0.6, seed=2, t0=10.0)
+    if nan_frequency:               # no frequency log: every set point's frequency is NaN
+        for run in (a, b):
+            del run["struct"]["onboard"]["frequency"]
+    mat = save(tmp_path / "nimble.mat", experiment003=cells(a, b))
+    report = import_dataverse([mat], tmp_path / "out", compression=compression)
+    assert len(report.bags) == 2
+    doctored = Doctor([path for written in report.bags for path in bag_files(written.bag)])
+    try:
+        for written, run in zip(report.bags, (a, b)):
+            check_converted_bag(written, run, check_all_fields_everywhere(written.bag, doctored), nan_frequency)
+    finally:
+        doctored.stop()
+
+
+def check_converted_bag(written: Any, run: dict, got: dict[str, list[tuple]], nan_frequency: bool) -> None:
+    """The readers' messages are the run the converter says it wrote, and the flight's."""
+    from flapping_sil.bags.dataverse import TOPICS
+
+    assert {t: len(v) for t, v in got.items()} == {t: n for t, n in written.counts.items() if n}
+    assert set(got) == set(TOPICS)
+    tr = run["truth"]
+    assert len(got["/mocap/odometry"]) == tr["t"].size and len(got["/imu"]) == tr["tg"].size
+    assert stamps(got["/mocap/odometry"]) == [round((t - tr["t_origin"]) * 1e9) for t in tr["t"]]
+    np.testing.assert_allclose([field(m, "pose.pose.position.z") for m in got["/mocap/odometry"]], tr["z"],
+                               rtol=0, atol=1e-12)
+    frequency = [field(m, "frequency") for m in got["/pilot/setpoint"]]
+    if nan_frequency:
+        assert frequency == [NAN] * tr["ta"].size
+        assert len(got["/actuator_state"]) == tr["t"].size        # the dihedral only
+    else:
+        np.testing.assert_allclose(frequency, np.interp(tr["ta"], tr["tf"], tr["f"]), rtol=0, atol=1e-12)
+        assert len(got["/actuator_state"]) == tr["t"].size + tr["tf"].size
+
+
+# ------------------------------------------------------------------- batch-engine exports
+@pytest.fixture(scope="module")
+def flown() -> tuple[Any, Any, Any]:
+    """One run of the nominal step, cut to 0.4 s (205 ticks): enough for every topic."""
+    from flapping_sil.engine.batch import simulate
+    from flapping_sil.engine.scenario import build_runs, load_scenario
+
+    scenario = dataclasses.replace(load_scenario(ROOT / "config/scenarios/step_30_nominal.yaml"), duration_s=0.4)
+    runs = build_runs(scenario, repeats=1)
+    return scenario, runs, simulate(runs, scenario.n_ticks, scenario.settings(), progress=False)
+
+
+@pytest.mark.parametrize("options", [       # zstd: as the reference bags below
+    {"compression": "none", "chunk_size": 16 * 1024},
+    {"compression": "lz4"},
+], ids=["plain-small-chunks", "lz4"])
+def test_exported_run_bags_read_completely_everywhere(flown: tuple, tmp_path: Path, options: dict) -> None:
+    from flapping_sil.bags.export import ALL_TOPICS, TOPIC_TYPES, export_run, run_custom_data
+
+    scenario, runs, results = flown
+    bag = export_run(results, 0, tmp_path / "bag", attitude_source=runs[0].autopilot.attitude_source,
+                     custom_data=run_custom_data(runs[0]), **options)
+    got = check_all_fields_everywhere(bag)
+    n = scenario.n_ticks
+    assert {t: len(v) for t, v in got.items()} == {t: n for t in ALL_TOPICS}
+    assert listed_types(bag) == TOPIC_TYPES
+    want_stamps = [round(k / 512 * 1e9) for k in range(n)]
+    assert [field(m, "clock.sec") * 10**9 + field(m, "clock.nanosec") for m in got["/clock"]] == want_stamps
+    assert all(stamps(got[t]) == want_stamps for t in ALL_TOPICS if t != "/clock")
+    run = results.run(0)
+    assert [field(m, "pose.pose.position.z") for m in got["/ground_truth"]] == list(run["y_pos_z"])
+    assert [field(m, "angular_velocity.y") for m in got["/imu"]] == list(run["gyro_y"])
+    assert [field(m, "position")[0] for m in got["/actuator_state"]] == list(run["dihedral"])
+    assert [field(m, "tick") for m in got["/autopilot/status"]] == list(range(n))
+    assert [field(m, "command_filtered") for m in got["/autopilot/status"]] == list(run["cmd_filtered"])
+    assert [field(m, "dihedral") for m in got["/autopilot/actuator_cmd"]] == list(run["cmd_dihedral_cmd"])
+    if options.get("chunk_size"):
+        with open(bag / read_metadata(bag)["relative_file_paths"][0], "rb") as f:
+            assert len(make_reader(f).get_summary().chunk_indexes) > 1
+
+
+# ---------------------------------------------------------------- shipped reference bags
+REFERENCE_BAGS = sorted(p.parent for p in (ROOT / "bags").glob("*/*/metadata.yaml"))
+# as docs/reproduction.md describes them (flapping_sil/cli/reproduce.py REFERENCE_TOPICS;
+# not imported: that module costs 3 s of imports)
+REFERENCE_TOPICS = ("/ground_truth", "/pilot/setpoint", "/autopilot/status", "/actuator_state")
+
+
+def documented_reference_bags() -> list[Path]:
+    """The bags listed in docs/reproduction.md's 'Reference bags' table."""
+    text = (ROOT / "docs/reproduction.md").read_text()
+    section = text.split("## Reference bags", 1)[1].split("\n## ", 1)[0]
+    return sorted(ROOT / "bags" / m for m in re.findall(r"^\| `\.\./bags/([^`]+)` \|", section, flags=re.M))
+
+
+def test_the_shipped_reference_bags_are_the_documented_ones() -> None:
+    documented = documented_reference_bags()
+    assert len(documented) == 18 and len(set(documented)) == 18     # a new scenario: update this too
+    assert REFERENCE_BAGS == documented
+    scenarios = {p.stem for p in (ROOT / "config/scenarios").glob("*.yaml")}
+    assert {bag.parent.name for bag in REFERENCE_BAGS} == scenarios       # every shipped scenario has its bags
+
+
+@pytest.fixture(scope="module")
+def reference_doctor(request: pytest.FixtureRequest) -> Any:
+    """doctor on the files of every reference bag this session tests, in two background
+    processes taking them in test order, so it runs while the readers read (the 18 bags
+    take doctor 9 s)."""
+    selected = [item.callspec.params["bag"] for item in request.session.items
+                if getattr(item, "originalname", None) == "test_reference_bag_reads_completely_everywhere"]
+    files = [path for bag in selected for path in bag_files(bag)]
+    shares = [files[0::2], files[1::2]]
+    doctors = [Doctor(share) for share in shares if share]
+    owner = {str(path): d for d, share in zip(doctors, shares) for path in share}
+
+    class Dispatch:
+        def result(self, path: Path) -> dict[str, Any]:
+            return owner[str(path)].result(path)
+
+    try:
+        yield Dispatch()
+    finally:
+        for d in doctors:
+            d.stop()
+
+
+@pytest.mark.parametrize("bag", REFERENCE_BAGS, ids=[f"{p.parent.name}/{p.name}" for p in REFERENCE_BAGS])
+def test_reference_bag_reads_completely_everywhere(bag: Path, reference_doctor: Any) -> None:
+    from flapping_sil.bags.export import TOPIC_TYPES
+
+    info = read_metadata(bag)
+    assert info["relative_file_paths"] == [f"{bag.name}_0.mcap"]
+    got = check_all_fields_everywhere(bag, reference_doctor)
+    assert set(got) == set(REFERENCE_TOPICS)
+    assert listed_types(bag) == {t: TOPIC_TYPES[t] for t in REFERENCE_TOPICS}
+    n = len(got["/autopilot/status"])
+    assert {len(v) for v in got.values()} == {n} and n > 100
+    custom = info["custom_data"]
+    assert (custom["scenario"], custom["variant"]) == (bag.parent.name, bag.name)
+    assert Path(custom["scenario_file"]).name == f"{bag.parent.name}.yaml"
+    rate = json.loads(custom["autopilot_parameters"])["control_rate_hz"]
+    every = rate / json.loads(custom["reference_rate_hz"])
+    assert every == 4                                         # "every 4th control tick (128 Hz)"
+    ticks = [4 * k for k in range(n)]                         # from tick 0
+    assert [field(m, "tick") for m in got["/autopilot/status"]] == ticks
+    assert all(stamps(v) == [round(k / rate * 1e9) for k in ticks] for v in got.values())
+    assert info["duration"]["nanoseconds"] == round(ticks[-1] / rate * 1e9)
