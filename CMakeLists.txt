@@ -139,6 +139,8 @@ for name, target in sorted(scripts.items()):
   endif()
 
   install(DIRECTORY config/ DESTINATION share/${PROJECT_NAME}/config)
+  # the reference bags `flapping-sil score` compares a controller against (next to config/)
+  install(DIRECTORY bags/ DESTINATION share/${PROJECT_NAME}/bags)
   # Scenarios name their parameter files relative to config/ (flapping_sil.paths), which
   # the installed package cannot find from its Python prefix alone: sourcing the workspace
   # points FLAPPING_SIL_CONFIG at share/flapping_sil/config, unless it is already set.

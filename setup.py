@@ -221,5 +221,6 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/flapping_sil"]),
         ("share/flapping_sil", ["package.xml"]),
         *tree("config"),
+        *tree("bags"),          # the reference bags `flapping-sil score` compares against
     ],
 )

@@ -34,3 +34,23 @@ def test_bad_scenario_is_a_clear_error_exit(tmp_path, capsys):
 def test_stability_map_command_writes_png(tmp_path):
     assert main(["stability-map", "--out", str(tmp_path), "--max-speed", "2"]) == 0
     assert (tmp_path / "stability_map.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_simulate_bags_are_the_runs_and_never_overwrite(tmp_path, capsys):
+    from flapping_sil.bags.reader import iter_decoded, read_metadata
+    from flapping_sil.engine.results import Results
+
+    scenario = str(ROOT / "config/scenarios/step_15.yaml")
+    bags = tmp_path / "bags"
+    assert main(["simulate", scenario, "--out", str(tmp_path / "a"), "--repeats", "2", "--bags", str(bags)]) == 0
+    assert sorted(p.name for p in bags.iterdir()) == ["nominal_r0", "nominal_r1"]
+    results = Results.load(tmp_path / "a" / "results.npz")
+    for i in range(2):
+        info = read_metadata(bags / f"nominal_r{i}")
+        assert info["custom_data"]["repeat"] == str(i) and info["custom_data"]["scenario_file"] == scenario
+        pitch = [m.pitch_ref for _, m in iter_decoded(bags / f"nominal_r{i}", ["/autopilot/status"])]
+        assert pitch == list(results["theta_ref"][i])                    # the run's own numbers
+    # an existing bag is refused before anything flies: no results are written either
+    assert main(["simulate", scenario, "--out", str(tmp_path / "b"), "--repeats", "2", "--bags", str(bags)]) == 2
+    assert "nominal_r0 already exists (2 of the 2 bags do); choose a new --bags folder" in capsys.readouterr().err
+    assert not (tmp_path / "b" / "results.npz").exists()

@@ -12,6 +12,7 @@ import threading
 import time
 from contextlib import redirect_stderr
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -296,6 +297,36 @@ def test_node_refuses_a_missing_bag_with_a_configuration_error(tmp_path):
     assert "Traceback" not in out.stderr
 
 
+def replay_to(node, bag: Path, options: ReplayOptions, received: Callable[[], bool]) -> subprocess.CompletedProcess:
+    """Run the replay node on ``bag`` while ``node`` (rclpy initialised) spins in a thread;
+    wait up to 10 s after it ends until ``received()``; then destroy ``node`` and shut down."""
+    import rclpy
+
+    stop = threading.Event()
+
+    def spin() -> None:
+        executor = rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin)
+    spinner.start()
+    try:
+        proc = subprocess.run([sys.executable, "-m", "flapping_sil.nodes.replay_node",
+                               *node_arguments(bag, options, wait_for_subscribers_s=30.0)],
+                              capture_output=True, text=True, timeout=120)
+        deadline = time.monotonic() + 10
+        while not received() and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        stop.set()
+        spinner.join()
+        node.destroy_node()
+        rclpy.shutdown()
+    return proc
+
+
 def test_replay_node_publishes_the_bag_with_its_timing(tmp_path):
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -324,30 +355,9 @@ def test_replay_node_publishes_the_bag_with_its_timing(tmp_path):
     node.create_subscription(Int32, "/count", lambda m: got["count"].append(m.data), qos)
     node.create_subscription(Clock, "/clock", lambda m: got["clock"].append(
         m.clock.sec * 1_000_000_000 + m.clock.nanosec), qos)
-    stop = threading.Event()
-
-    def spin():
-        executor = rclpy.executors.SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
-
-    spinner = threading.Thread(target=spin)
-    spinner.start()
     rate = 2.0
-    try:
-        options = ReplayOptions(rate=rate, remap={"/chatter": "/talk"}, clock_hz=40.0)
-        proc = subprocess.run([sys.executable, "-m", "flapping_sil.nodes.replay_node",
-                               *node_arguments(path, options, wait_for_subscribers_s=30.0)],
-                              capture_output=True, text=True, timeout=120)
-        deadline = time.monotonic() + 10
-        while len(got["talk"]) < n and time.monotonic() < deadline:
-            time.sleep(0.05)
-    finally:
-        stop.set()
-        spinner.join()
-        node.destroy_node()
-        rclpy.shutdown()
+    options = ReplayOptions(rate=rate, remap={"/chatter": "/talk"}, clock_hz=40.0)
+    proc = replay_to(node, path, options, lambda: len(got["talk"]) >= n)
     assert proc.returncode == 0, proc.stderr
     assert "replay done: 50 messages" in proc.stderr
     assert [data for data, _ in got["talk"]] == [f"hello {k}" for k in range(n)]   # all, in order, intact

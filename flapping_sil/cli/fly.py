@@ -21,15 +21,26 @@ from flapping_sil.paths import config_dir
 REPORTED = ("theta", "theta_ref", "q", "u", "w", "dihedral", "y_dihedral_effective", "freq_left")
 
 
-def fly_scenario(path: Path, out: Path | None, repeats: int | None = None, seed: int | None = None) -> dict:
+def fly_scenario(path: Path, out: Path | None, repeats: int | None = None, seed: int | None = None,
+                 bags: Path | None = None) -> dict:
+    """Fly every run of a scenario; ``bags``: also write each run as a bag on the SIL's
+    topics (``<bags>/<variant>_r<repeat>/``), to score with ``flapping-sil compare``."""
     scenario = load_scenario(path)
     out = Path("out") / scenario.name if out is None else out
     out.mkdir(parents=True, exist_ok=True)
     runs = build_runs(scenario, repeats=repeats, seed=seed)
+    targets = [] if bags is None else [bags / f"{r.metadata['variant']}_r{r.metadata['repeat']}" for r in runs]
+    taken = [t for t in targets if t.exists()]
+    if taken:       # before flying: never overwrite a bag, never fly for nothing
+        from flapping_sil.bags.export import ExportError
+        raise ExportError(f"{taken[0]} already exists ({len(taken)} of the {len(targets)} bags do); "
+                          "choose a new --bags folder")
     wall = time.perf_counter()
     results = simulate(runs, scenario.n_ticks, scenario.settings())
     wall = time.perf_counter() - wall
     results.save(out / "results.npz")
+    if bags is not None:
+        _export_bags(runs, results, scenario, targets)
 
     summary: dict = {"scenario": scenario.name, "description": scenario.description,
                      "runs": results.n_runs, "simulated_seconds": results.n_runs * scenario.duration_s,
@@ -56,6 +67,17 @@ def fly_scenario(path: Path, out: Path | None, repeats: int | None = None, seed:
     print(f"{scenario.name}: {results.n_runs} runs × {scenario.duration_s} s in {wall:.2f} s wall; "
           f"outputs in {out}/")
     return summary
+
+
+def _export_bags(runs: list, results: Results, scenario, targets: list[Path]) -> None:
+    from flapping_sil.bags.export import ALL_TOPICS, TOPIC_COMMAND, export_run, run_custom_data
+
+    # with the one-tick computation delay the results hold the applied command, not the published one
+    topics = tuple(t for t in ALL_TOPICS if t != TOPIC_COMMAND or scenario.engine.command_delay_ticks == 0)
+    for i, (run, path) in enumerate(zip(runs, targets)):
+        export_run(results, i, path, attitude_source=run.autopilot.attitude_source, topics=topics,
+                   custom_data=run_custom_data(run, {"scenario_file": str(scenario.source)}))
+    print(f"{len(runs)} bags: {', '.join(str(t) for t in targets)}")
 
 
 def demo(out: Path) -> dict:

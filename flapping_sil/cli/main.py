@@ -1,4 +1,4 @@
-"""``flapping-sil``: simulate, fly the node graph, record, replay, recover, import, compare and reproduce."""
+"""``flapping-sil``: simulate, fly the node graph, record, replay, recover, import, compare, score and reproduce."""
 
 from __future__ import annotations
 
@@ -21,6 +21,8 @@ def main(argv: list[str] | None = None) -> int:
     sim.add_argument("--out", type=Path, default=None, help="output folder (default out/<scenario name>)")
     sim.add_argument("--repeats", type=int, default=None, help="override the scenario's repeat count")
     sim.add_argument("--seed", type=int, default=None, help="override the scenario's base seed")
+    sim.add_argument("--bags", type=Path, default=None, metavar="DIR",
+                     help="also write each run as a bag on the SIL's topics: DIR/<variant>_r<repeat>/")
 
     smap = sub.add_parser("stability-map", help="closed-loop stability over forward speed x K_D (linearised)")
     smap.add_argument("--params", type=Path, default=None, help="plant parameter YAML (default: Table 2 CL)")
@@ -65,6 +67,20 @@ def main(argv: list[str] | None = None) -> int:
     cmp.add_argument("--rate", type=float, default=None, metavar="HZ", help="common rate (default: coarsest state rate)")
     cmp.add_argument("--window", type=float, nargs=2, default=None, metavar=("T0", "T1"),
                      help="aligned time window [s] (default: the span all trials cover)")
+
+    sc = sub.add_parser("score", help="fly a controller through the reference scenarios and compare it with "
+                                      "the reference bags (bags/)")
+    sc.add_argument("--controller", default=None, metavar="MODULE",
+                    help="python module run instead of the autopilot (default: the autopilot itself)")
+    sc.add_argument("--out", type=Path, required=True, help="folder for the recordings, metrics and score.md")
+    sc.add_argument("--reference", type=Path, default=None, metavar="DIR",
+                    help="reference bags <scenario>/<variant>/ (default: the repository's bags/)")
+    sc.add_argument("--scenarios", nargs="+", default=None, metavar="NAME",
+                    help="only these scenarios (default: every closed-loop reference)")
+    sc.add_argument("--name", default=None, help="label of the controller in the tables")
+    sc.add_argument("--param", action="append", default=[], metavar="NODE:NAME:=VALUE",
+                    help="extra node parameter, as for run")
+    sc.add_argument("--params-file", type=Path, default=None, help="ROS params file (config/sil_params.yaml)")
 
     rec = sub.add_parser("record", help="record topics of a running graph to a rosbag2 (MCAP) bag until Ctrl-C")
     rec.add_argument("-o", "--output", type=Path, required=True, metavar="BAG", help="bag folder (must not exist)")
@@ -173,17 +189,28 @@ def main(argv: list[str] | None = None) -> int:
         except BagError as exc:
             print(f"flapping-sil replay: {exc}", file=sys.stderr)
             return 2
+    params: dict[str, list[str]] = {}
+    for item in getattr(args, "param", []):
+        node, sep, assignment = item.partition(":")
+        if not sep or ":=" not in assignment:
+            parser.error(f"--param {item!r}: expected NODE:NAME:=VALUE")
+        params.setdefault(node, []).append(assignment)
+    if args.command == "score":
+        from flapping_sil.cli.score import ScoreError, default_reference_dir, find_references, score
+
+        try:
+            refs = find_references(args.reference or default_reference_dir(), args.scenarios)
+            return score(refs, args.out, args.controller, args.name, params, args.params_file)[0]
+        except ScoreError as exc:
+            print(f"flapping-sil score: {exc}", file=sys.stderr)
+            return 2
     if args.command == "run":
         from flapping_sil.cli.graph import run_graph
 
-        params: dict[str, list[str]] = {}
-        for item in args.param:
-            node, sep, assignment = item.partition(":")
-            if not sep or ":=" not in assignment:
-                parser.error(f"--param {item!r}: expected NODE:NAME:=VALUE")
-            params.setdefault(node, []).append(assignment)
         return run_graph(args.scenario, args.run, params, controller=args.controller,
                          params_file=args.params_file, bag=args.bag)
+    from flapping_sil.bags.export import ExportError
+    from flapping_sil.bags.writer import BagWriteError
     from flapping_sil.cli import fly  # heavy imports only after argument errors are out
 
     try:
@@ -192,9 +219,12 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "stability-map":
             fly.stability(args.out, args.params, args.max_speed, args.max_kd, args.kp)
         else:
-            fly.fly_scenario(args.scenario, args.out, repeats=args.repeats, seed=args.seed)
+            fly.fly_scenario(args.scenario, args.out, repeats=args.repeats, seed=args.seed, bags=args.bags)
     except ConfigError as exc:
         print(f"flapping-sil: configuration error: {exc}", file=sys.stderr)
+        return 2
+    except (ExportError, BagWriteError) as exc:
+        print(f"flapping-sil {args.command}: {exc}", file=sys.stderr)
         return 2
     return 0
 

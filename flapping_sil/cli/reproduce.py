@@ -166,7 +166,8 @@ def _write_bags(result: ScenarioResult, out_bags: Path, out: Path | None) -> lis
     for vr in result.variants:
         for n, i in enumerate(vr.run_indices):
             run = result.runs[i]
-            custom = run_custom_data(run, {"graph_run": vr.graph_runs[n], "scenario_file": result.scenario.source})
+            custom = run_custom_data(run, {"graph_run": vr.graph_runs[n],
+                                           "scenario_file": _portable(result.scenario.source)})
             if out is not None:
                 path = out / "runs" / result.scenario.name / f"{vr.variant}_r{run.metadata['repeat']}"
                 _replace_bag(path)
@@ -184,6 +185,14 @@ def _write_bags(result: ScenarioResult, out_bags: Path, out: Path | None) -> lis
                              "bytes": sum(f.stat().st_size for f in path.iterdir()),
                              "duration_s": result.scenario.duration_s})
     return rows
+
+
+def _portable(source: str | Path) -> str:
+    """A shipped scenario as ``config/scenarios/<name>.yaml`` (the bags are committed: no
+    machine's absolute path in them); any other file as given."""
+    path = Path(source).resolve()
+    root = config_dir().resolve().parent
+    return str(path.relative_to(root)) if path.is_relative_to(root) else str(source)
 
 
 def _replace_bag(path: Path) -> None:
@@ -592,8 +601,14 @@ def _report(done: Sequence[ScenarioResult], sweep: Sequence[SweepPoint],
               + ", NRMSE = " + "/".join(_f(s[k]['nrmse'], 3) if s.get(k) else "–" for k in ("u", "w", "q", "theta"))
               + ".", ""]
     L += ["## Comparing your controller against the reference", "",
-          "Fly the same scenario run through the node graph with your controller (same topic contract, "
-          "docs/controller-interface.md), then score it against the reference bag:", "", "```",
+          "One command flies your controller (same topic contract, docs/controller-interface.md) through the "
+          "node graph on every closed-loop reference run and scores each recording against its reference bag "
+          "(Table 3's metrics; `out/mine/score.md`, and per run `metrics.md`, `metrics.csv`, `compare.png`):",
+          "", "```",
+          ".venv/bin/flapping-sil score --controller my_package.my_controller_node --out out/mine "
+          "[--scenarios step_30_nominal ...]", "```", "",
+          "Without `--controller` it flies the stock autopilot, which scores corr 1.00 and NRMSE < 0.001 "
+          "(the graph equals the batch engine that wrote the references). By hand, for one run:", "", "```",
           ".venv/bin/flapping-sil run config/scenarios/step_30_nominal.yaml --run 0 \\",
           "    --controller my_package.my_controller_node --bag out/mine/step_30",
           f".venv/bin/flapping-sil compare --measured {out_bags}/step_30_nominal/nominal \\",
@@ -614,8 +629,8 @@ def _open_loop_c_sentence(open_loop_c: Mapping[str, Sequence[tuple[float, Varian
             best = min(final, key=lambda c: abs(final[c] - 360.0))
             parts.append(f"{name} ends closest to upright (360°) with c_corr = {best:+g} ({final[best]:.0f}°)")
         else:
-            parts.append(f"{name} stays within ±90° of level for c_corr = "
-                         + (", ".join(f"{c:+g}" for c in calm) if calm else "none of them"))
+            parts.append(f"{name} stays within ±90° of level only for c_corr = " + ", ".join(f"{c:+g}" for c in calm)
+                         if calm else f"{name} leaves ±90° of level for every c_corr tried")
     return ("Held commands are not the paper's test, but the pattern matters for the sign question: "
             + "; ".join(parts) + ".")
 

@@ -128,6 +128,6 @@ rosbag2_bagfile_information:
       139.62634015954637, "omega": 13.962634015954636, "rate_clipping": false, "zeta":
       0.85}}'
     graph_run: '10'
-    scenario_file: /work/main/config/scenarios/configurations_30.yaml
+    scenario_file: config/scenarios/configurations_30.yaml
     reference_rate_hz: '128.0'
   ros_distro: kilted
