@@ -286,6 +286,10 @@ def test_record_splits_and_compresses_as_asked(tmp_path):
     with open(bag / meta["relative_file_paths"][0], "rb") as f:
         chunks = make_reader(f).get_summary().chunk_indexes
     assert chunks and all(c.compression == "zstd" for c in chunks)
+    # a split, compressed recording of a discovered topic reads everywhere (rosbags, mcap, doctor)
+    from test_bags_interop import check_all_fields_everywhere
+
+    assert len(check_all_fields_everywhere(bag)["/test/split"]) == 3000
 
 
 def test_a_recorder_that_starts_late_is_waited_for(tmp_path):
