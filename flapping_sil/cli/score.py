@@ -20,11 +20,10 @@ from pathlib import Path
 from typing import Sequence, TextIO
 
 from flapping_sil.analysis import compare
+from flapping_sil.analysis.flight_data import MODE_CLOSED_LOOP
 from flapping_sil.bags.reader import BagError, iter_decoded, read_metadata
 from flapping_sil.paths import config_dir
 from flapping_sil.topics import TOPIC_SETPOINT
-
-MODE_CLOSED_LOOP = 0
 
 
 class ScoreError(ValueError):
