@@ -48,7 +48,6 @@ from test_bags_writer import TICK_HZ, expected, fingerprint, killed_recording, r
 from test_dataverse import cells, flight, save
 
 ROOT = Path(__file__).resolve().parents[1]
-PYMCAP_CLI = Path(sys.executable).with_name("pymcap-cli")
 TICKS = 450             # 0.88 s of the graph: 3 files when split
 
 Values = Callable[[str, Any], tuple]
@@ -184,16 +183,6 @@ def listed_types(bag: Path) -> dict[str, str]:
             for t in read_metadata(bag)["topics_with_message_count"]}
 
 
-def doctor(path: Path) -> dict[str, Any]:
-    """``pymcap-cli doctor`` (exit 0 = no error, 1 = errors) and its JSON summary line."""
-    proc = subprocess.run([str(PYMCAP_CLI), "doctor", "--format", "jsonl", str(path)],
-                          capture_output=True, text=True, timeout=120)
-    lines = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
-    summary = next(line for line in lines if line["type"] == "summary")
-    findings = [line for line in lines if line["type"] == "finding" and line["severity"] != "info"]
-    return {"rc": proc.returncode, "summary": summary, "findings": findings}
-
-
 # pymcap-cli's own command line (its cyclopts app, the one the executable runs), fed many
 # files in one process: the executable spends 0.7 s importing before each file's 0.5 s.
 _DOCTOR_MANY = """
@@ -224,8 +213,8 @@ class Doctor:
         self._findings: list[dict[str, Any]] = []
 
     def result(self, path: Path) -> dict[str, Any]:
-        """As :func:`doctor`: exit code, JSON summary (None if doctor failed before writing
-        one) and the findings above info level."""
+        """``pymcap-cli doctor`` of one file: exit code (0 = no error, 1 = errors), its JSON
+        summary (None if doctor failed before writing one) and the findings above info level."""
         key = str(path)
         while key not in self._done:
             text = self.proc.stdout.readline()
@@ -280,10 +269,14 @@ def check_everywhere(bag: Path, want: dict[str, list[tuple]]) -> None:
     counts, values = read_with_mcap(bag)
     assert counts == {t: len(v) for t, v in want.items()}
     assert values == want
-    for name in info["relative_file_paths"]:
-        result = doctor(bag / name)
-        assert result["rc"] == 0 and result["summary"]["errors"] == 0, result
-        assert result["summary"]["warnings"] == 0, result["findings"]
+    doctored = Doctor(bag_files(bag))
+    try:
+        for path in bag_files(bag):
+            result = doctored.result(path)
+            assert result["rc"] == 0 and result["summary"]["errors"] == 0, result
+            assert result["summary"]["warnings"] == 0, result["findings"]
+    finally:
+        doctored.stop()
 
 
 def check_all_fields_everywhere(bag: Path, doctored: Doctor | None = None) -> dict[str, list[tuple]]:
@@ -362,8 +355,11 @@ def test_bag_recorded_by_the_node_graph_reads_everywhere(tmp_path: Path) -> None
     counts, values = read_with_mcap(bag)
     assert values == got
     assert listed["/imu"] > 1000
-    for name in info["relative_file_paths"]:
-        assert doctor(bag / name)["summary"]["errors"] == 0
+    doctored = Doctor(bag_files(bag))
+    try:
+        assert all(doctored.result(path)["summary"]["errors"] == 0 for path in bag_files(bag))
+    finally:
+        doctored.stop()
 
 
 # ------------------------------------------------------------------ published-data converter

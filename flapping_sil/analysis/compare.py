@@ -336,14 +336,20 @@ def _rows(c: Comparison) -> list[tuple[str, str, list[float | None]]]:
     return rows
 
 
+def format_score(value: float | None, corr: bool) -> str:
+    """As Table 3 prints them: correlations to 2 decimals, NRMSE to 3; "–" for no score."""
+    if value is None:
+        return "–"
+    return f"{value:.2f}" if corr else f"{value:.3f}"
+
+
 def markdown_table(c: Comparison) -> str:
     """The scores as a Markdown table, columns as in Table 3 (corr 2, NRMSE 3 decimals)."""
     cols = _columns(c)
     lines = ["| experiment | " + " | ".join(h for h, _, _ in cols) + " |",
              "|---|" + "---|" * len(cols)]
     for label, _, values in _rows(c):
-        cells = ["–" if v is None else (f"{v:.2f}" if h.startswith("corr") else f"{v:.3f}")
-                 for (h, _, _), v in zip(cols, values)]
+        cells = [format_score(v, corr=h.startswith("corr")) for (h, _, _), v in zip(cols, values)]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -157,21 +157,15 @@ def summary_markdown(results: Sequence[tuple[Reference, compare.Comparison | Non
                   + " | ".join(f"NRMSE {n}" for n in names) + " |",
                   "|---|" + "---|" * (2 * len(signals))]
         for ref, c in rows:
-            corr = [_cell(c.scores[s], "corr") for s in signals]
-            nrmse = [_cell(c.scores[s], "nrmse") for s in signals]
+            scores = [c.scores[s] for s in signals]
+            corr = [compare.format_score(None if sc is None else sc.corr, corr=True) for sc in scores]
+            nrmse = [compare.format_score(None if sc is None else sc.nrmse, corr=False) for sc in scores]
             lines.append(f"| {ref.label} | " + " | ".join(corr + nrmse) + " |")
         lines.append("")
     failed = [(r, why) for r, c, why in results if c is None]
     if failed:
         lines += ["Not scored:", ""] + [f"- {r.label}: {why}" for r, why in failed] + [""]
     return "\n".join(lines)
-
-
-def _cell(score: object, attr: str) -> str:
-    if score is None:
-        return "–"
-    value = getattr(score, attr)
-    return f"{value:.2f}" if attr == "corr" else f"{value:.3f}"
 
 
 def summary_csv(results: Sequence[tuple[Reference, compare.Comparison | None, str]]) -> str:
