@@ -112,8 +112,9 @@ def test_energy_is_conserved_without_drag_or_thrust():
     assert abs(x[S_THETA] - 0.2) > 10.0
 
 
-def test_rk4_converges_at_fourth_order():
-    plant = NimblePlant(NimbleParams())
+@pytest.mark.parametrize("c_corr", [0.0, 0.094, 0.175])
+def test_rk4_converges_at_fourth_order(c_corr):
+    plant = NimblePlant(NimbleParams(dihedral_correction=c_corr))
     step = functools.partial(rk4_step, plant.kind)
 
     def final(n_sub):
@@ -126,10 +127,12 @@ def test_rk4_converges_at_fourth_order():
             step(x, cmd, plant.params, 1 / 32, n_sub, work, ys)
         return x.copy()
 
+    # steps of 1/64 and 1/128 s: at 1/32 s the error ratio is not yet asymptotic (6-21
+    # depending on c_corr), from 1/64 s on it is 13.7-16
     ref = final(64)
-    e1 = np.linalg.norm(final(1) - ref)
     e2 = np.linalg.norm(final(2) - ref)
-    assert 12 < e1 / e2 < 20  # 2^4 = 16 for a 4th-order method
+    e4 = np.linalg.norm(final(4) - ref)
+    assert 12 < e2 / e4 < 20  # 2^4 = 16 for a 4th-order method
 
 
 def test_actuator_limits_and_dynamics():
@@ -179,10 +182,14 @@ def test_dihedral_servo_second_order_overshoot():
 
 def test_shipped_parameter_sets_are_table_2():
     cl = load_params(CONFIG / "closed_loop.yaml")
+    table2 = load_params(CONFIG / "closed_loop_table2.yaml")
     ol = load_params(CONFIG / "open_loop.yaml")
     assert cl == NimbleParams()
+    # the shipped default differs from Table 2's CL column in the calibrated c_corr only
+    assert table2.dihedral_correction == 0.175
+    assert dataclasses.replace(table2, dihedral_correction=cl.dihedral_correction) == cl
     assert (ol.inertia_yy, ol.cop_above_com) == (1.00e-4, 0.011)
-    assert dataclasses.replace(ol, inertia_yy=cl.inertia_yy, cop_above_com=cl.cop_above_com) == cl
+    assert dataclasses.replace(ol, inertia_yy=cl.inertia_yy, cop_above_com=cl.cop_above_com) == table2
 
 
 def test_configurations_shift_cop_and_inertia():

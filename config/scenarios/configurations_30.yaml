@@ -1,10 +1,11 @@
 # Kajak et al. 2019 §4.3: forward pitch step of 30° from hover (balanced robot, nominal
 # gains), repeated with realistic variation; trials are aligned where θ_ref reaches 10°.
-# The hold durations (1 s hover, 2 s at the set point, 2 s back at 0°) are ours: the
+# The hold durations (3 s hover, so that the front-heavy robot settles at the zero set
+# point, 2 s at the set point, 2 s back at 0°) are ours: the
 # paper's flights were limited by the flight arena, not by a stated protocol.
 name: configurations_30
 description: "30° step with balanced, front-heavy and bottom-heavy battery placement (§4.4)"
-duration_s: 5.0
+duration_s: 7.0
 plant:
   params: nimble/closed_loop.yaml
   configuration: balanced
@@ -14,7 +15,7 @@ engine:
   substeps: 1
 pilot:
   segments:
-    - {kind: hold, duration: 1.0}
+    - {kind: hold, duration: 3.0}
     - {kind: step, duration: 2.0, pitch_deg: 30}
     - {kind: step, duration: 2.0, pitch_deg: 0}
 repeats:

@@ -2,7 +2,7 @@
 # (22 Hz), with the nominal K_D and 2.5× K_D. Hold durations are ours.
 name: fast_forward_70
 description: "70° set point at full throttle, K_D nominal and 2.5x"
-duration_s: 4.0
+duration_s: 15.0
 plant:
   params: nimble/closed_loop.yaml
   configuration: balanced
@@ -11,8 +11,8 @@ autopilot:
 pilot:
   segments:
     - {kind: hold, duration: 1.0}
-    - {kind: step, duration: 1.5, pitch_deg: 70, frequency_hz: 22.0}
-    - {kind: step, duration: 1.5, pitch_deg: 0}
+    - {kind: step, duration: 12.0, pitch_deg: 70, frequency_hz: 22.0}
+    - {kind: step, duration: 2.0, pitch_deg: 0}
 repeats:
   count: 5
   seed: 70

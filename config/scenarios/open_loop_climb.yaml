@@ -1,14 +1,17 @@
-# Kajak et al. 2019 §3.6, open-loop vertical climb: a flapping-frequency step from hover
-# trim at neutral dihedral, OL parameter set. Amplitude and timing are ours.
+# Kajak et al. 2019 §3.6, the vertical climb: a flapping-frequency step from hover trim,
+# OL parameter set. "Open loop" is the paper's validation (the model fed the recorded
+# inputs); the robot itself climbed with its attitude loop holding θ_sp = 0, as here —
+# with the dihedral held at neutral instead, the unstable robot tumbles within a second.
+# Amplitude and timing are ours.
 name: open_loop_climb
-description: "open-loop vertical climb on a flapping-frequency step"
+description: "vertical climb on a flapping-frequency step, attitude held at 0°"
 duration_s: 3.0
 plant:
   params: nimble/open_loop.yaml
 pilot:
   segments:
     - {kind: hold, duration: 0.5}
-    - {kind: step, duration: 1.5, dihedral_deg: 0, frequency_hz: 20.0}
+    - {kind: step, duration: 1.5, pitch_deg: 0, frequency_hz: 20.0}
     - {kind: step, duration: 1.0, frequency_hz: 16.6}
 repeats:
   count: 5

@@ -7,15 +7,22 @@ flapping_sil/frames.py). Body FLU axes, θ about +y, θ > 0 = forward pitch:
     γ       = γ_servo + c_corr·u                 in-flight dihedral (Eq. 17)
     u_CoP   = u + l_z q − dl_d/dt                (Eq. 7, rederived: ω × r + dr/dt)
     w_CoP   = w − (x0 − l_d) q                   (Eq. 8, rederived)
-    X       = −b_x f u_CoP                       (Eq. 5, 9)
-    Z       = −b_z f w_CoP + T,  T = Σ_pairs (c1 f_i + c2)   (Eq. 6, 10, 15)
+    X       = D(b_x, u_CoP)                      (Eq. 5, 9)
+    Z       = D(b_z, w_CoP) + T,  T = Σ_pairs (c1 f_i + c2)  (Eq. 6, 10, 15)
     M       = r_z X − r_x Z                      (r × F, Eq. 11 rederived)
     m du/dt = −m q w + m g sin θ + X             (Eq. 2/12 in FLU)
     m dw/dt =  m q u − m g cos θ + Z             (Eq. 3/13 in FLU)
     I dq/dt = M,  dθ/dt = q                      (Eq. 4/14)
 
+Drag D(b, v) (``drag_model``): ``linear`` is the paper's D = −b f v (Eq. 5-6, §3.1, valid
+for |v| ≲ 2 U with U = Φ f R the wing speed); ``quasi_steady`` keeps it for |v| ≤ U and
+continues it beyond with §3.1's cycle average −b̂ (U² + v²) sgn v, b̂ = b / (2 Φ R),
+equal in value and slope at |v| = U (derivation and the stroke-normal assumption:
+docs/model.md §8).
+
 Because γ contains c_corr·u, dl_d/dt contains c_corr·du/dt; Eq. 12 is therefore solved
-for du/dt exactly (one linear equation) instead of lagging that term.
+for du/dt exactly (one linear equation with linear drag; Newton's method on the
+continuously differentiable quasi-steady drag) instead of lagging that term.
 
 Actuators (§3.4): dihedral servo H(s) = ω_n²/(s² + 2ζω_n s + ω_n²) with the command
 clipped to ±γ_max; each wing pair's flapping frequency 1/(τ s + 1) with the command
@@ -58,13 +65,18 @@ Y_FZ = N_RIGID_BODY_OUTPUTS + 5
 
 # Parameter vector layout (see NimbleParams.as_array).
 (P_MASS, P_INERTIA, P_BX, P_BZ, P_LW, P_LZ, P_X0, P_WN, P_ZETA, P_DIH_LIMIT, P_CCORR,
- P_TAU, P_C1, P_C2, P_FMIN, P_FMAX, P_G) = range(17)
-N_PARAMS = 17
+ P_TAU, P_C1, P_C2, P_FMIN, P_FMAX, P_G, P_DRAG_QS, P_PHI_R) = range(19)
+N_PARAMS = 19
+
+#: ``drag_model`` values: the paper's linear drag, and the quasi-steady continuation.
+DRAG_MODELS = ("linear", "quasi_steady")
 
 
 @dataclass(frozen=True)
 class NimbleParams:
-    """Model parameters, SI units (Kajak et al. 2019 Table 2; defaults = closed-loop set)."""
+    """Model parameters, SI units (Kajak et al. 2019 Table 2; defaults = the shipped
+    closed-loop set, config/nimble/closed_loop.yaml: Table 2's CL column with c_corr
+    calibrated against the paper's claims, docs/reproduction.md)."""
 
     mass: float = param(0.0294, unit="kg", lo=0.0, lo_open=True, hi=1.0, doc="total mass m")
     inertia_yy: float = param(1.26e-4, unit="kg m^2", lo=0.0, lo_open=True, hi=1e-2,
@@ -85,7 +97,7 @@ class NimbleParams:
                                  doc="dihedral servo damping ratio")
     dihedral_limit_deg: float = param(18.0, unit="deg", lo=0.0, lo_open=True, hi=60.0,
                                       doc="dihedral command limit (±9600 pprz ↔ ±18°, inferred)")
-    dihedral_correction: float = param(0.175, unit="s/m", lo=-1.0, hi=1.0,
+    dihedral_correction: float = param(0.094, unit="s/m", lo=-1.0, hi=1.0,
                                        doc="c_corr in γ = γ_servo + c_corr·u (u forward > 0; γ > 0 wings back)")
     flapping_tau: float = param(0.0796, unit="s", lo=0.0, lo_open=True, hi=10.0,
                                 doc="flapping-mechanism time constant τ per wing pair")
@@ -96,6 +108,12 @@ class NimbleParams:
     freq_max_hz: float = param(22.0, unit="Hz", lo=0.0, lo_open=True, hi=100.0,
                                doc="highest flapping frequency")
     gravity: float = param(9.81, unit="m/s^2", lo=0.0, hi=20.0, doc="gravitational acceleration")
+    drag_model: str = param("linear", choices=DRAG_MODELS,
+                            doc="linear: the paper's -b f v; quasi_steady: §3.1's -b̂(U²+v²) beyond |v| = U")
+    flap_amplitude_deg: float = param(40.0, unit="deg", lo=0.0, lo_open=True, hi=180.0,
+                                      doc="stroke amplitude Φ in the wing speed U = Φ f R (Fig. 5: 40°)")
+    wing_length: float = param(0.14, unit="m", lo=0.0, lo_open=True, hi=1.0,
+                               doc="wing length R in U = Φ f R (Table 1, Fig. 5)")
 
     def validate(self, source: str, prefix: str = "") -> None:
         if self.freq_min_hz >= self.freq_max_hz:
@@ -117,7 +135,13 @@ class NimbleParams:
             self.cop_above_com, self.cop_forward_of_com, self.dihedral_omega_n, self.dihedral_zeta,
             math.radians(self.dihedral_limit_deg), self.dihedral_correction, self.flapping_tau,
             self.thrust_c1, self.thrust_c2, self.freq_min_hz, self.freq_max_hz, self.gravity,
+            float(DRAG_MODELS.index(self.drag_model)),
+            math.radians(self.flap_amplitude_deg) * self.wing_length,
         ], dtype=np.float64)
+
+    def wing_speed(self, frequency: float) -> float:
+        """U = Φ f R (§3.1): the flapping speed at the centre of pressure [m/s]."""
+        return math.radians(self.flap_amplitude_deg) * frequency * self.wing_length
 
 
 @dataclass(frozen=True)
@@ -147,6 +171,19 @@ class MassConfiguration:
             cop_above_com=params.cop_above_com + self.com_down,
             cop_forward_of_com=params.cop_forward_of_com - self.com_forward,
         )
+
+
+@njit
+def flap_drag(b, v, freq, phi_r, quasi_steady):
+    """Flap-averaged drag on the CoP velocity component ``v`` (Kajak et al. 2019 §3.1):
+    −b f v, and with ``quasi_steady`` beyond the wing speed U = Φ R f the cycle average
+    −b̂ (U² + v²) sgn v with b̂ = b / (2 Φ R), which meets −b f v in value and slope at
+    |v| = U. Returns (force, d force / d v)."""
+    speed = phi_r * freq
+    if not quasi_steady or abs(v) <= speed:
+        return -b * freq * v, -b * freq
+    k = 0.5 * b / phi_r
+    return -k * (speed * speed + v * v) * math.copysign(1.0, v), -2.0 * k * abs(v)
 
 
 def hover_frequency(params: NimbleParams) -> float:
@@ -181,8 +218,8 @@ def nimble_evaluate(x, cmd, p, xdot, y):
     # Thrust along body +z, Eq. 15 per wing pair; drag scales with the mean frequency.
     thrust = max(p[P_C1] * f_left + p[P_C2], 0.0) + max(p[P_C1] * f_right + p[P_C2], 0.0)
     freq = 0.5 * (f_left + f_right)
-    bxf = p[P_BX] * freq
-    bzf = p[P_BZ] * freq
+    quasi_steady = p[P_DRAG_QS] != 0.0
+    phi_r = p[P_PHI_R]
 
     # CoP geometry, Eq. 17-18.
     ccorr = p[P_CCORR]
@@ -195,14 +232,28 @@ def nimble_evaluate(x, cmd, p, xdot, y):
     sin_t = math.sin(theta)
     cos_t = math.cos(theta)
 
-    # Eq. 12 solved for du/dt, with dl_d/dt = l_w cos γ (dγ_servo/dt + c_corr du/dt).
-    x_drag_known = -bxf * (u + r_z * q - lw_cos * gam_rate)
-    coupling = bxf * lw_cos * ccorr
-    u_dot = (m * (-q * w + g * sin_t) + x_drag_known) / (m - coupling)
+    # Eq. 12 solved for du/dt, with dl_d/dt = l_w cos γ (dγ_servo/dt + c_corr du/dt):
+    # u_CoP = a − c du/dt and m du/dt = m (−q w + g sin θ) + D(u_CoP).
+    a = u + r_z * q - lw_cos * gam_rate
+    c = lw_cos * ccorr
+    body = m * (-q * w + g * sin_t)
+    bxf = p[P_BX] * freq
+    u_dot = (body - bxf * a) / (m - bxf * lw_cos * ccorr)     # exact for linear drag
+    if quasi_steady:
+        for _ in range(30):    # Newton on a C¹ residual; 2-4 steps in practice
+            d, slope = flap_drag(p[P_BX], a - c * u_dot, freq, phi_r, True)
+            den = m + c * slope
+            if den <= 0.5 * m:     # only at speeds far beyond the robot's: keep the iterate
+                break
+            step = (m * u_dot - body - d) / den
+            u_dot -= step
+            if abs(step) <= 1e-15 * (1.0 + abs(u_dot)):
+                break
     l_d_rate = lw_cos * (gam_rate + ccorr * u_dot)
 
-    force_x = -bxf * (u + r_z * q - l_d_rate)
-    force_z = -bzf * (w - r_x * q) + thrust
+    force_x, _ = flap_drag(p[P_BX], u + r_z * q - l_d_rate, freq, phi_r, quasi_steady)
+    force_z, _ = flap_drag(p[P_BZ], w - r_x * q, freq, phi_r, quasi_steady)
+    force_z += thrust
     moment = r_z * force_x - r_x * force_z
 
     xdot[S_X] = cos_t * u + sin_t * w
@@ -263,7 +314,7 @@ def load_configurations(path: str | Path) -> dict[str, MassConfiguration]:
 
 
 def NimblePlant(params: NimbleParams | None = None) -> Plant:
-    """The Nimble as a :class:`Plant` (closed-loop Table 2 parameters by default)."""
+    """The Nimble as a :class:`Plant` (the shipped closed-loop parameters by default)."""
     params = NimbleParams() if params is None else params
     return Plant(
         name="delfly_nimble",
