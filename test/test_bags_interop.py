@@ -1,7 +1,11 @@
 """Every kind of bag this project writes is read completely by independent readers:
 rosbags (on the folder, with the project's message types registered from their .msg
-files), mcap's own reader, mcap_ros2's decoder, and ``pymcap-cli doctor`` finds no error
-(nor, except on the graph's recording, any warning). The kinds covered:
+files), mcap's own reader, mcap_ros2's decoder, and ``pymcap-cli doctor
+--strict-message-order`` finds no error nor warning. Every file's log times never go back
+(:func:`assert_log_time_monotonic`: what the upstream ``mcap doctor --strict-message-order``
+requires, across chunks too, which pymcap-cli's checks only within a chunk); with
+``MCAP_CLI`` naming an upstream ``mcap`` executable, its doctor runs on every file as well.
+The kinds covered:
 
 - BagWriter: plain, zstd, lz4, split by size, split by duration, recovered after SIGKILL;
 - a recording by the real node graph;
@@ -26,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import re
 import subprocess
 import sys
@@ -38,6 +43,8 @@ from typing import Any, Callable
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from mcap.records import Message
+from mcap.stream_reader import StreamReader
 from mcap_ros2.reader import read_ros2_messages
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -190,7 +197,7 @@ import json, sys
 from pymcap_cli.cli import app
 for path in sys.argv[1:]:
     try:
-        rc = app(["doctor", "--format", "jsonl", path], result_action="return_value")
+        rc = app(["doctor", "--strict-message-order", "--format", "jsonl", path], result_action="return_value")
     except SystemExit as exc:
         rc = exc.code
     print(json.dumps({"type": "exit", "path": path, "rc": rc}), flush=True)
@@ -249,15 +256,42 @@ def bag_files(bag: Path) -> list[Path]:
     return [bag / name for name in read_metadata(bag)["relative_file_paths"]]
 
 
+def assert_log_time_monotonic(path: Path) -> None:
+    """Log times in file order (chunk after chunk) never go back: the upstream ``mcap doctor
+    --strict-message-order`` rule (each message against the latest log time before it in
+    the file)."""
+    latest, back = 0, []
+    with open(path, "rb") as f:
+        for record in StreamReader(f).records:
+            if isinstance(record, Message):
+                if record.log_time < latest:
+                    back.append((record.channel_id, record.log_time, latest))
+                latest = max(latest, record.log_time)
+    assert not back, f"{path}: {len(back)} messages logged before the latest one, first {back[:3]}"
+
+
+def upstream_doctor(path: Path) -> None:
+    """The upstream ``mcap doctor --strict-message-order`` (the executable ``MCAP_CLI`` names,
+    when set): exit 0 and nothing reported."""
+    cli = os.environ.get("MCAP_CLI")
+    if not cli:
+        return
+    proc = subprocess.run([cli, "doctor", "--strict-message-order", str(path)], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0 and not (proc.stdout + proc.stderr).strip(), (path, proc.stdout, proc.stderr)
+
+
 def assert_doctor_clean(bag: Path, doctored: Doctor) -> None:
-    """doctor on every file of the bag: exit 0, no error, no warning, and as many
-    messages as metadata.yaml lists for the file."""
+    """doctor on every file of the bag: exit 0, no error, no warning (message order strict),
+    and as many messages as metadata.yaml lists for the file; log times never go back."""
     listed = {f["path"]: f["message_count"] for f in read_metadata(bag)["files"]}
     for path in bag_files(bag):
         result = doctored.result(path)
         assert result["rc"] == 0 and result["summary"] and result["summary"]["errors"] == 0, result
         assert result["summary"]["warnings"] == 0, result["findings"]
         assert result["summary"]["messages"] == listed[path.name], (path, result["summary"])
+        assert_log_time_monotonic(path)
+        upstream_doctor(path)
 
 
 def check_everywhere(bag: Path, want: dict[str, list[tuple]]) -> None:
@@ -271,10 +305,7 @@ def check_everywhere(bag: Path, want: dict[str, list[tuple]]) -> None:
     assert values == want
     doctored = Doctor(bag_files(bag))
     try:
-        for path in bag_files(bag):
-            result = doctored.result(path)
-            assert result["rc"] == 0 and result["summary"]["errors"] == 0, result
-            assert result["summary"]["warnings"] == 0, result["findings"]
+        assert_doctor_clean(bag, doctored)
     finally:
         doctored.stop()
 
@@ -357,7 +388,7 @@ def test_bag_recorded_by_the_node_graph_reads_everywhere(tmp_path: Path) -> None
     assert listed["/imu"] > 1000
     doctored = Doctor(bag_files(bag))
     try:
-        assert all(doctored.result(path)["summary"]["errors"] == 0 for path in bag_files(bag))
+        assert_doctor_clean(bag, doctored)          # log time = receive time, kept monotonic
     finally:
         doctored.stop()
 

@@ -380,7 +380,7 @@ FULL_DISK_CHILD = textwrap.dedent("""
     except BagWriteError as exc:
         closed = str(exc)
     print(json.dumps({{"accepted": accepted, "errors": errors, "first": first, "unwritten": writer.unwritten,
-                      "close": closed}}))
+                      "close": closed, "counts": writer.counts}}))
 """)
 
 
@@ -406,6 +406,32 @@ def test_file_size_limit_raises_counts_every_unwritten_message_and_stays_recover
     # each message is either in the recovered bag or counted as unwritten
     assert got + out["unwritten"] == offered
     assert sum(report.recovered.values()) == got > 0
+    # and the writer's count per topic is exactly what the file holds (not what it was given)
+    assert {t: n for t, n in out["counts"].items() if n} == counts(bag)
+
+
+RECOVER_CHILD = textwrap.dedent("""
+    import resource, signal
+    from flapping_sil.bags.recover import recover
+    from flapping_sil.bags.writer import BagWriteError
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit}))
+    try:
+        recover({bag!r})
+    except BagWriteError as exc:
+        print(exc)
+""")
+
+
+def test_a_recovery_that_hits_a_full_disk_leaves_nothing_behind(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    killed_recording(bag, 300)
+    before = {p.name: p.read_bytes() for p in bag.iterdir()}
+    proc = subprocess.run([sys.executable, "-c", RECOVER_CHILD.format(bag=str(bag), limit=100 * 1024)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "File too large" in proc.stdout and "untouched" in proc.stdout
+    assert {p.name: p.read_bytes() for p in bag.iterdir()} == before      # no .recovering left, originals intact
 
 
 def test_a_bag_whose_first_file_cannot_be_written_leaves_nothing_behind(tmp_path: Path) -> None:

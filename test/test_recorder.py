@@ -22,7 +22,7 @@ from rclpy.duration import Duration  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
-from flapping_sil.bags.reader import iter_decoded, read_metadata  # noqa: E402
+from flapping_sil.bags.reader import iter_decoded, iter_raw, read_metadata  # noqa: E402
 from flapping_sil.cli.graph import run_graph  # noqa: E402
 from flapping_sil.config import ConfigError  # noqa: E402
 from flapping_sil.engine.scenario import load_scenario  # noqa: E402
@@ -208,6 +208,24 @@ def test_flight_bag_reads_with_rosbags(flight):
     assert [m.data for m in messages["/test/reliable"]] == [f"r{i}" for i in range(EXTRA_N)]
 
 
+def test_flight_bag_replays_flies_as_set_points_and_its_log_time_never_goes_back(flight, capfd):
+    from flapping_sil.bags.replay import plan_replay
+    from flapping_sil.cli.main import main
+    from flapping_sil.engine.bag_setpoints import load_bag_setpoints
+    from test_bags_interop import assert_log_time_monotonic
+
+    topics = {t["topic_metadata"]["name"]: t["topic_metadata"] for t in flight.meta["topics_with_message_count"]}
+    # stored as rosbag2 stores a discovered publisher: discovery does not announce history
+    assert {p["history"] for p in topics[common.TOPIC_IMU]["offered_qos_profiles"]} == {"unknown"}
+    plan = plan_replay(flight.bag)
+    assert main(["replay", str(flight.bag), "--rate", "20"]) == 0          # today's main: exit 2
+    assert f"replay done: {plan.message_count} messages" in capfd.readouterr().err
+    setpoints = load_bag_setpoints(flight.bag, common.TOPIC_SETPOINT)
+    assert len(setpoints.stamps_ns) == flight.n_ticks
+    for name in flight.meta["relative_file_paths"]:
+        assert_log_time_monotonic(flight.bag / name)
+
+
 # -- stopping: SIGINT / SIGTERM finish the bag ----------------------------------------------------
 
 def _command(*args: str) -> list[str]:
@@ -345,6 +363,17 @@ def test_full_disk_mid_flight_fails_the_graph_clearly(tmp_path):
     assert "logger exited with 4" in out, out[-3000:]
     assert re.search(rf"cannot write bag {re.escape(str(bag))}\S*: File too large", out), out[-3000:]
     assert "received ones were lost with the failed write" in out     # what is missing is said, not hidden
+    # ... and exactly: the per-topic counts are what the file holds, the total with them
+    in_file = re.search(r"(\d+) messages are in the file, (\d+) received ones were lost", out)
+    listed = re.search(r"; in the file: (.*?)(;|$)", out, flags=re.M)
+    said = {t: int(n) for t, n in (item.rsplit(" ", 1) for item in listed.group(1).split(", "))}
+    from flapping_sil.bags.recover import recover
+    recover(bag)
+    found = {}
+    for m in iter_raw(bag):
+        found[m.topic] = found.get(m.topic, 0) + 1
+    assert {t: n for t, n in said.items() if n} == found
+    assert int(in_file.group(1)) == sum(found.values())
     assert "Traceback" not in "".join(line for line in out.splitlines(True) if line.startswith("[logger]"))
     errors = [s for d in diagnostics for s in d.status if s.name == "logger"]
     assert [s.level for s in errors] == [DiagnosticStatus.ERROR]

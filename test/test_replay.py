@@ -205,6 +205,19 @@ def test_mixed_offers_replay_with_what_every_original_reader_matches():
         playback_qos([{"depth": -1}])
 
 
+def test_unknown_policies_count_as_not_said_and_system_default_stays_with_the_middleware():
+    unknown = {"history": "unknown", "depth": 0, "reliability": "unknown", "durability": "unknown",
+               "liveliness": "unknown"}
+    assert playback_qos([unknown]) == QosSpec()                      # nothing known: ROS's default
+    assert playback_qos([unknown, {"reliability": "best_effort", "durability": "transient_local"}]) == \
+        QosSpec(reliability="best_effort", durability="transient_local")
+    assert playback_qos([{"reliability": "system_default"}, {"reliability": "reliable"}]).reliability == "reliable"
+    assert playback_qos([{"durability": "best_available", "history": 3, "depth": 7}]) == \
+        QosSpec("keep_last", 7, durability="transient_local")
+    with pytest.raises(BagError, match="offered QoS history 'sometimes' is unknown"):
+        playback_qos([{"history": "sometimes"}])
+
+
 def test_topics_without_stored_qos_get_the_ros_default(tmp_path):
     path = raw_mcap(tmp_path / "bare.mcap", "std_msgs/msg/Int32")
     assert plan_replay(path).topics["/thing"].qos == QosSpec("keep_last", 10, "reliable", "volatile")
@@ -370,3 +383,127 @@ def test_replay_node_publishes_the_bag_with_its_timing(tmp_path):
     # /clock: bag time, advancing, within the recording
     assert len(got["clock"]) >= 10 and got["clock"] == sorted(got["clock"])
     assert T0 <= got["clock"][0] and got["clock"][-1] <= T0 + (n - 1) * gap_ms * MS + MS
+
+
+# -- rosbag2's own layout, and every bag this project writes --------------------------------------
+
+RMW_INFINITE = {"sec": 9223372036, "nsec": 854775807}
+
+
+def rosbag2_profile(**policies) -> dict:
+    """One offered profile exactly as rosbag2 Jazzy/Kilted's recorder stores it for a
+    discovered publisher (discovery cannot see history: ``unknown``, depth 0)."""
+    profile = {"history": "unknown", "depth": 0, "reliability": "reliable", "durability": "volatile",
+               "deadline": dict(RMW_INFINITE), "lifespan": dict(RMW_INFINITE), "liveliness": "automatic",
+               "liveliness_lease_duration": dict(RMW_INFINITE), "avoid_ros_namespace_conventions": False}
+    profile.update(policies)
+    return profile
+
+
+ROSBAG2_TOPICS = {   # topic -> offered profiles, as rosbag2 writes them
+    "/sensor": [rosbag2_profile(durability="transient_local")],
+    "/system": [rosbag2_profile(history="system_default", reliability="system_default",
+                                durability="system_default", liveliness="system_default",
+                                deadline={"sec": 2147483647, "nsec": 4294967295})],   # the 32-bit infinite
+    "/older": [{"history": 1, "depth": 5, "reliability": 2, "durability": 2, "liveliness": 1,   # rmw numbers
+                "deadline": {"sec": 1, "nsec": 500000000}, "lifespan": {"sec": 0, "nsec": 0},
+                "liveliness_lease_duration": {"sec": 0, "nsec": 0}, "avoid_ros_namespace_conventions": False}],
+}
+
+
+def rosbag2_bag(folder: Path) -> Path:
+    """A bag in exactly rosbag2's layout, written without this project's writer: the QoS
+    list as a YAML string in each channel's metadata and as a list in metadata.yaml."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    from flapping_sil.bags.schemas import schema_text, type_hash
+
+    folder.mkdir()
+    digest = type_hash("std_msgs/msg/String")
+    with open(folder / f"{folder.name}_0.mcap", "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2", library="rosbag2-like")
+        sid = w.register_schema(name="std_msgs/msg/String", encoding="ros2msg",
+                                data=schema_text("std_msgs/msg/String").encode())
+        ids = {topic: w.register_channel(topic=topic, message_encoding="cdr", schema_id=sid, metadata={
+            "offered_qos_profiles": yaml.safe_dump(profiles, sort_keys=False), "topic_type_hash": digest})
+            for topic, profiles in ROSBAG2_TOPICS.items()}
+        for k in range(20):
+            for topic, cid in ids.items():
+                t = T0 + k * 10 * MS
+                w.add_message(channel_id=cid, log_time=t, publish_time=t, sequence=k,
+                              data=serialize_message(String(data=f"{topic} {k}")))
+        w.finish()
+    (folder / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": {
+        "version": 9, "storage_identifier": "mcap", "duration": {"nanoseconds": 190 * MS},
+        "starting_time": {"nanoseconds_since_epoch": T0}, "message_count": 60,
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": topic, "type": "std_msgs/msg/String", "serialization_format": "cdr",
+                                "offered_qos_profiles": profiles, "type_description_hash": digest},
+             "message_count": 20} for topic, profiles in ROSBAG2_TOPICS.items()],
+        "compression_format": "", "compression_mode": "", "relative_file_paths": [f"{folder.name}_0.mcap"],
+        "files": [{"path": f"{folder.name}_0.mcap", "starting_time": {"nanoseconds_since_epoch": T0},
+                   "duration": {"nanoseconds": 190 * MS}, "message_count": 60}],
+        "custom_data": {}, "ros_distro": "kilted"}}, sort_keys=False))
+    return folder
+
+
+def test_rosbag2s_offered_qos_layout_replays_with_sensible_rclpy_qos(tmp_path):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, ReliabilityPolicy
+
+    from flapping_sil.nodes.replay_node import qos_of
+
+    topics = plan_replay(rosbag2_bag(tmp_path / "rosbag2")).topics
+    # history unknown, depth 0 (what discovery reports): keep last, ROS's default depth
+    assert topics["/sensor"].qos == QosSpec("keep_last", 10, "reliable", "transient_local", "automatic")
+    system = topics["/system"].qos
+    assert system == QosSpec("system_default", 10, "system_default", "system_default", "system_default")
+    assert topics["/older"].qos == QosSpec("keep_last", 5, "best_effort", "volatile", "automatic",
+                                           deadline_ns=1_500_000_000)
+    rclpy_qos = qos_of(system)
+    assert (rclpy_qos.history, rclpy_qos.reliability, rclpy_qos.durability, rclpy_qos.liveliness) == \
+        (HistoryPolicy.SYSTEM_DEFAULT, ReliabilityPolicy.SYSTEM_DEFAULT, DurabilityPolicy.SYSTEM_DEFAULT,
+         LivelinessPolicy.SYSTEM_DEFAULT)
+    assert qos_of(topics["/older"].qos).deadline.nanoseconds == 1_500_000_000
+    with pytest.raises(BagError, match=r"offered QoS deadline \{'sec': 1\} is not a duration"):
+        playback_qos([rosbag2_profile(deadline={"sec": 1})], "bag: topic /a")
+
+
+def _bag_of(kind: str, tmp_path: Path) -> Path:
+    """A bag as each of the project's writers (and rosbag2) writes it."""
+    if kind == "rosbag2-layout":
+        return rosbag2_bag(tmp_path / "rosbag2")
+    if kind == "writer-zstd-split":
+        from test_bags_writer import record
+        return record(tmp_path / "bag", 300, compression="zstd", max_bag_duration_s=0.2)
+    if kind == "recovered":
+        from flapping_sil.bags.recover import recover
+        from test_bags_writer import killed_recording
+        killed_recording(tmp_path / "bag", 300)
+        recover(tmp_path / "bag")
+        return tmp_path / "bag"
+    if kind == "export":
+        import dataclasses
+
+        from flapping_sil.bags.export import export_run
+        from flapping_sil.engine.batch import simulate
+        from flapping_sil.engine.scenario import build_runs, load_scenario
+
+        root = Path(__file__).resolve().parents[1]
+        scenario = dataclasses.replace(load_scenario(root / "config/scenarios/step_30_nominal.yaml"), duration_s=0.2)
+        runs = build_runs(scenario, repeats=1)
+        results = simulate(runs, scenario.n_ticks, scenario.settings(), progress=False)
+        return export_run(results, 0, tmp_path / "bag", attitude_source=runs[0].autopilot.attitude_source)
+    from flapping_sil.bags.dataverse import import_dataverse
+    from test_dataverse import cells, flight, save
+    mat = save(tmp_path / "nimble.mat", experiment001=cells(flight(0.5, seed=1)))
+    return import_dataverse([mat], tmp_path / "out").bags[0].bag
+
+
+@pytest.mark.parametrize("kind", ["rosbag2-layout", "writer-zstd-split", "recovered", "export", "dataverse"])
+def test_every_kind_of_bag_replays_end_to_end(tmp_path, capfd, kind):
+    bag = _bag_of(kind, tmp_path)
+    plan = plan_replay(bag)
+    assert cli(["replay", str(bag), "--rate", "20"]) == 0
+    assert f"replay done: {plan.message_count} messages" in capfd.readouterr().err

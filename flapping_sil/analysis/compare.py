@@ -309,11 +309,12 @@ def compare_flights(
                       t, tuple(signals), g_meas, g_sim, scores, ref_sources, tuple(notes), pub)
 
 
-def compare_bags(measured: Sequence[str | Path], simulated: Sequence[str | Path],
+def compare_bags(measured: Sequence[str | Path], simulated: Sequence[str | Path], check_crc: bool = True,
                  **options) -> Comparison:
-    """:func:`compare_flights` of bags (folders or .mcap files); same options."""
-    return compare_flights([load_flight(b) for b in measured], [load_flight(b) for b in simulated],
-                           **options)
+    """:func:`compare_flights` of bags (folders or .mcap files); same options. ``check_crc``:
+    refuse a damaged bag (on by default)."""
+    return compare_flights([load_flight(b, check_crc) for b in measured],
+                           [load_flight(b, check_crc) for b in simulated], **options)
 
 
 # ------------------------------------------------------------------ tables

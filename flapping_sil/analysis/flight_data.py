@@ -141,10 +141,10 @@ def reconstruct_theta_ref(t_sp: FloatArray, theta_sp: FloatArray, theta0: float,
 
 
 # ----------------------------------------------------------------- reading
-def _messages(bag: Path) -> dict[str, list[tuple[float, SimpleNamespace]]]:
+def _messages(bag: Path, check_crc: bool) -> dict[str, list[tuple[float, SimpleNamespace]]]:
     """(header stamp [s], decoded message) per topic of interest, in stamp order."""
     by_topic: dict[str, list[tuple[float, SimpleNamespace]]] = {}
-    for raw, msg in iter_decoded(bag, TOPICS):
+    for raw, msg in iter_decoded(bag, TOPICS, check_crc):
         by_topic.setdefault(raw.topic, []).append((stamp_ns(msg) * 1e-9, msg))
     for items in by_topic.values():
         items.sort(key=lambda item: item[0])
@@ -286,15 +286,16 @@ def _imu(bag: Path, msgs: dict[str, list]) -> dict[str, Series]:
     return out
 
 
-def load_flight(bag: str | Path) -> FlightData:
+def load_flight(bag: str | Path, check_crc: bool = True) -> FlightData:
     """Read one bag (folder or .mcap file) into named signals; see the module doc.
+    ``check_crc``: refuse a damaged bag (:mod:`flapping_sil.bags.reader`).
 
     Raises:
-        flapping_sil.bags.reader.BagError: the bag is missing or unreadable.
+        flapping_sil.bags.reader.BagError: the bag is missing, unreadable or damaged.
         FlightDataError: no flight state in the bag, or malformed stamps/fields.
     """
     path = Path(bag)
-    msgs = _messages(path)
+    msgs = _messages(path, check_crc)
     state_topic, signals = _state(path, msgs)
     notes: list[str] = []
     if SETPOINT in msgs:

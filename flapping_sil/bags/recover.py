@@ -8,39 +8,61 @@ cut), writes its schemas, channels (with their QoS and type-hash metadata) and m
 (original log time, publish time and sequence) into a new MCAP with summary, indexes and
 the ``rosbag2`` record, and regenerates ``metadata.yaml`` from what the files hold.
 
+A complete file whose CRCs show damage (:mod:`flapping_sil.bags.integrity`) is rebuilt
+too: every intact chunk is taken (located through the chunk indexes, so damage in one
+chunk does not hide the rest), a damaged chunk is dropped whole (a failed CRC says some
+byte is wrong, not which message), and the report says what was lost — per topic, how
+many messages and over which log-time span (the file's statistics and the chunk's
+message indexes say).
+
 Nothing is deleted: a damaged ``<file>.mcap`` is rebuilt next to itself and only then
 renamed, the original kept as ``<file>.mcap.crashed`` (an old metadata.yaml as
-``metadata.yaml.crashed``). Complete files of a split bag are kept as they are.
+``metadata.yaml.crashed``). Complete, intact files of a split bag are kept as they are.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
 
 import yaml
-from mcap.exceptions import McapError
+from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
-from mcap.records import Channel, Chunk, Message, Schema
+from mcap.records import Channel, Chunk, ChunkIndex, DataEnd, Message, MessageIndex, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.summary import Summary
 
+from flapping_sil.bags.integrity import DECODE_ERRORS, Damage, find_damage
 from flapping_sil.bags.reader import BagError
 from flapping_sil.bags.writer import (DEFAULT_CHUNK_SIZE, BagWriteError, FileInfo, McapFile, TopicInfo,
                                       bag_metadata, dump_metadata, write_metadata_yaml)
 
 MAGIC = b"\x89MCAP0\r\n"
-_READ_ERRORS = (McapError, EOFError, struct.error, ValueError)
 _COMPRESSION_NAMES = {"": "none", "zstd": "zstd", "lz4": "lz4"}
 
 
 @dataclass
+class Loss:
+    """Messages of one topic in damaged chunks: how many, and their log-time span [ns]."""
+
+    count: int = 0
+    first_ns: int | None = None
+    last_ns: int | None = None
+
+    def add(self, count: int, first_ns: int, last_ns: int) -> None:
+        self.count += count
+        self.first_ns = first_ns if self.first_ns is None else min(self.first_ns, first_ns)
+        self.last_ns = last_ns if self.last_ns is None else max(self.last_ns, last_ns)
+
+
+@dataclass
 class RecoveryReport:
-    """What :func:`recover` did: per topic, messages taken from damaged files (``recovered``)
-    and in the whole bag (``total``); which files were rebuilt, kept or set aside."""
+    """What :func:`recover` did: per topic, messages taken from damaged files (``recovered``),
+    in the whole bag (``total``) and lost in damaged chunks (``lost``); which files were
+    rebuilt, kept or set aside, and each damaged chunk (``damaged``, one line each)."""
 
     bag: Path
     rebuilt: list[str] = field(default_factory=list)
@@ -49,6 +71,9 @@ class RecoveryReport:
     recovered: dict[str, int] = field(default_factory=dict)
     total: dict[str, int] = field(default_factory=dict)
     cut_bytes: int = 0                                     # bytes after the last complete record
+    damaged: list[str] = field(default_factory=list)
+    lost: dict[str, Loss] = field(default_factory=dict)
+    start_ns: int = 0                                      # the bag's first log time, for spans in s
     notes: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
@@ -59,6 +84,12 @@ class RecoveryReport:
                   for topic, n in self.total.items()]
         lines.append(f"  {sum(self.total.values())} messages in the bag"
                      + (f"; {self.cut_bytes} bytes of an unfinished last record dropped" if self.cut_bytes else ""))
+        lines += [f"  damaged: {d}" for d in self.damaged]
+        for topic, loss in self.lost.items():
+            span = "" if loss.first_ns is None else (f", log time {(loss.first_ns - self.start_ns) / 1e9:.3f}–"
+                                                      f"{(loss.last_ns - self.start_ns) / 1e9:.3f} s after the "
+                                                      "bag's start")
+            lines.append(f"  lost {topic}: {loss.count} messages in damaged chunks{span}")
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
 
@@ -71,11 +102,13 @@ class _Scan:
     complete: bool
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
-    skipped: list[str] = field(default_factory=list)       # damaged chunks that were whole
     counts: dict[int, int] = field(default_factory=dict)    # channel id -> messages
     info: FileInfo = field(init=False)
     compression: str = "none"
     cut_bytes: int = 0
+    damage: list[Damage] = field(default_factory=list)      # of a complete file: rebuilt from the rest
+    lost: dict[int, Loss] = field(default_factory=dict)     # channel id -> messages in damaged chunks
+    summary: Summary | None = None                          # a complete file's, to find its chunks
 
     def __post_init__(self) -> None:
         self.info = FileInfo(self.path.name)
@@ -103,11 +136,13 @@ def recover(bag: str | Path) -> RecoveryReport:
     scans = [_scan(path) for path in files]
     with_messages = [s for s in scans if sum(s.counts.values())]
     if not with_messages:
+        damage = [str(d) for s in scans for d in s.damage]
         raise BagError(f"{bag}: the recording holds no complete message "
-                       f"({', '.join(s.path.name for s in scans)}); there is nothing to recover")
+                       f"({', '.join(s.path.name for s in scans)}); there is nothing to recover"
+                       + "".join(f"\n{line}" for line in damage))
     if all(s.complete for s in scans) and _metadata_matches(bag, scans):
-        raise BagError(f"{bag}: every file is complete and metadata.yaml matches them; "
-                       "the bag needs no recovery")
+        raise BagError(f"{bag}: every file is complete and intact (CRCs checked) and metadata.yaml "
+                       "matches them; the bag needs no recovery")
 
     report = RecoveryReport(bag)
     custom = _custom_data(bag, scans)
@@ -115,6 +150,11 @@ def recover(bag: str | Path) -> RecoveryReport:
     infos: list[FileInfo] = []
     plans: list[tuple[_Scan, Path, str]] = []
     for scan in scans:
+        report.damaged += map(str, scan.damage)
+        for channel_id, loss in scan.lost.items():
+            channel = scan.channels.get(channel_id)
+            report.lost.setdefault(channel.topic if channel else f"channel {channel_id}", Loss()).add(
+                loss.count, loss.first_ns, loss.last_ns)
         if not sum(scan.counts.values()):
             report.set_aside.append(scan.path.name)
             continue
@@ -126,7 +166,6 @@ def recover(bag: str | Path) -> RecoveryReport:
         for channel in scan.channels.values():   # topics registered but still silent
             topics.setdefault(channel.topic, _topic_info(scan, channel))
         infos.append(scan.info)
-        report.notes += scan.skipped
         if scan.complete:
             report.kept.append(scan.path.name)
         else:
@@ -136,8 +175,14 @@ def recover(bag: str | Path) -> RecoveryReport:
             so_far = [TopicInfo(t.name, t.type, t.qos, t.hash, t.count) for t in topics.values()]
             plans.append((scan, scan.path.with_name(scan.path.name + ".recovering"),
                           dump_metadata(bag_metadata(so_far, list(infos), custom))))
-    for scan, tmp, text in plans:
-        _rebuild(scan, tmp, text)
+    try:
+        for scan, tmp, text in plans:
+            _rebuild(scan, tmp, text)
+    except BagWriteError:
+        for _, tmp, _ in plans:          # the ones rebuilt before: leave nothing behind
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+        raise
     for scan, tmp, _ in plans:
         os.replace(scan.path, scan.path.with_name(scan.path.name + ".crashed"))
         os.replace(tmp, scan.path)
@@ -148,6 +193,8 @@ def recover(bag: str | Path) -> RecoveryReport:
         report.notes.append("the old metadata.yaml is kept as metadata.yaml.crashed")
     write_metadata_yaml(bag, dump_metadata(bag_metadata(list(topics.values()), infos, custom)))
     report.total = {name: t.count for name, t in topics.items()}
+    report.start_ns = min([i.start for i in infos if i.start is not None]
+                          + [loss.first_ns for loss in report.lost.values() if loss.first_ns is not None])
     for name in report.total:
         report.recovered.setdefault(name, 0)
     return report
@@ -192,10 +239,14 @@ def _scan(path: Path) -> _Scan:
             f.seek(0)
             try:
                 summary = make_reader(f).get_summary()
-            except _READ_ERRORS:
+            except DECODE_ERRORS:
                 summary = None
             if summary is not None and summary.statistics is not None:
-                return _complete(path, summary)
+                damage = find_damage(path)
+                if not damage:
+                    return _complete(path, summary)
+                if all(d.part != "summary" for d in damage) and summary.chunk_indexes:
+                    return _salvage(path, f, summary, damage)
         f.seek(0)
         return _stream(path, f, size)
 
@@ -209,25 +260,102 @@ def _complete(path: Path, summary: Summary) -> _Scan:
     return scan
 
 
+def _salvage(path: Path, f: BinaryIO, summary: Summary, damage: list[Damage], out: McapFile | None = None) -> _Scan:
+    """A complete file with damaged chunks: every message of its intact chunks (in file
+    order; with ``out``, written there), and per channel what the damaged ones held."""
+    scan = _Scan(path, complete=False, schemas=dict(summary.schemas), channels=dict(summary.channels),
+                 damage=damage, summary=summary)
+    schema_ids = {0: 0}
+    channel_ids: dict[int, int] = {}
+    if out is not None:
+        for sid, schema in sorted(summary.schemas.items()):
+            schema_ids[sid] = out.add_schema(schema.name, schema.encoding, schema.data)
+        for cid, channel in sorted(summary.channels.items()):
+            channel_ids[cid] = out.add_channel(channel.topic, schema_ids.get(channel.schema_id, 0), channel.metadata)
+    bad = {d.offset for d in damage if d.part == "chunk"}
+    for index in sorted(summary.chunk_indexes, key=lambda i: i.chunk_start_offset):
+        if index.chunk_start_offset in bad:
+            continue
+        f.seek(index.chunk_start_offset + 1 + 8)
+        chunk = Chunk.read(ReadDataStream(f))
+        scan.compression = _COMPRESSION_NAMES.get(chunk.compression, "none")
+        for r in breakup_chunk(chunk, validate_crc=True):
+            if isinstance(r, Message):
+                scan.counts[r.channel_id] = scan.counts.get(r.channel_id, 0) + 1
+                scan.info.add(r.log_time)
+                if out is not None:
+                    out.add_message(channel_ids[r.channel_id], r.data, r.log_time, r.publish_time, r.sequence)
+    _account_losses(scan, f, [i for i in summary.chunk_indexes if i.chunk_start_offset in bad])
+    return scan
+
+
+def _account_losses(scan: _Scan, f: BinaryIO, damaged: list[ChunkIndex]) -> None:
+    """Per channel, the messages the damaged chunks held: as many as the file's statistics
+    count beyond what was salvaged, over the span their message indexes give (else the
+    chunks' spans)."""
+    stats = scan.summary.statistics
+    for cid, n in stats.channel_message_counts.items():
+        missing = n - scan.counts.get(cid, 0)
+        if missing <= 0:
+            continue
+        times = [t for index in damaged for t in _indexed_times(f, index, cid)]
+        if len(times) != missing:       # indexes damaged too: the chunks' spans bound it
+            holders = [i for i in damaged if cid in i.message_index_offsets] or damaged
+            times = [min(i.message_start_time for i in holders), max(i.message_end_time for i in holders)]
+        scan.lost.setdefault(cid, Loss()).add(missing, min(times), max(times))
+
+
+def _indexed_times(f: BinaryIO, index: ChunkIndex, channel_id: int) -> list[int]:
+    """Log times the message index of ``channel_id`` lists for a chunk ([] if unreadable)."""
+    offset = index.message_index_offsets.get(channel_id)
+    if offset is None:
+        return []
+    try:
+        f.seek(offset + 1 + 8)
+        record = MessageIndex.read(ReadDataStream(f))
+    except DECODE_ERRORS:
+        return []
+    times = [t for t, _ in record.records]
+    if record.channel_id != channel_id or any(not index.message_start_time <= t <= index.message_end_time
+                                              for t in times):
+        return []
+    return times
+
+
 def _stream(path: Path, f: BinaryIO, size: int, out: McapFile | None = None) -> _Scan:
-    """Every complete record of a damaged file, up to where it was cut; with ``out``, also
-    write them into that file (schemas, channels, messages with their times and sequence)."""
+    """Every complete record of a crashed file (or one whose summary is damaged), up to where
+    it was cut or to the end of its data section; with ``out``, also write them into that
+    file (schemas, channels, messages with their times and sequence). A whole chunk whose
+    CRC fails is skipped, its losses counted from the message indexes that follow it."""
     scan = _Scan(path, complete=False)
     schema_ids: dict[int, int] = {0: 0}
     channel_ids: dict[int, int] = {}
     reader = StreamReader(f, emit_chunks=True, record_size_limit=size)
     good = 8                           # bytes up to the end of the last complete record
+    skipped: Chunk | None = None       # the damaged chunk whose message indexes may follow
     try:
         for record in reader.records:
+            if isinstance(record, DataEnd):
+                good = size            # the data section is whole; what follows is the summary
+                break
             inner: list = [record]
+            if isinstance(record, MessageIndex) and skipped is not None:
+                if record.records:
+                    times = [t for t, _ in record.records]
+                    scan.lost.setdefault(record.channel_id, Loss()).add(len(times), min(times), max(times))
+                inner = []
+            else:
+                skipped = None
             if isinstance(record, Chunk):
                 scan.compression = _COMPRESSION_NAMES.get(record.compression, "none")
                 try:
                     inner = breakup_chunk(record, validate_crc=True)
-                except Exception as exc:   # a whole but damaged chunk: skip it, keep the rest
-                    scan.skipped.append(f"{path.name}: a chunk ending at byte {f.tell()} "
-                                        f"could not be decoded ({type(exc).__name__}: {exc}); skipped")
-                    inner = []
+                except DECODE_ERRORS as exc:   # a whole but damaged chunk: skip it, keep the rest
+                    origin = scan.info.start if scan.info.start is not None else record.message_start_time
+                    scan.damage.append(Damage(path, "chunk", f"{type(exc).__name__}: {exc}",
+                                              good, 0, 0, record.message_start_time,
+                                              record.message_end_time, origin))
+                    skipped, inner = record, []
             for r in inner:
                 if isinstance(r, Schema):
                     scan.schemas[r.id] = r
@@ -246,24 +374,33 @@ def _stream(path: Path, f: BinaryIO, size: int, out: McapFile | None = None) -> 
                     if out is not None:
                         out.add_message(channel_ids[r.channel_id], r.data, r.log_time, r.publish_time, r.sequence)
             good = f.tell()
-    except _READ_ERRORS:
+    except DECODE_ERRORS:
         pass                           # the cut: everything before it has been taken
     scan.cut_bytes = max(0, size - good)
     return scan
 
 
 def _rebuild(scan: _Scan, target: Path, metadata_text: str) -> None:
-    """Write the complete records of a damaged file into ``target`` as a complete MCAP."""
+    """Write the intact records of a damaged file into ``target`` as a complete MCAP; on
+    failure nothing of ``target`` is left."""
+    out: McapFile | None = None
     try:
         if target.exists():
             target.unlink()    # left by an interrupted earlier recovery
         out = McapFile(target, DEFAULT_CHUNK_SIZE, scan.compression)
         with open(scan.path, "rb") as f:
-            _stream(scan.path, f, scan.path.stat().st_size, out)
+            if scan.summary is not None:
+                _salvage(scan.path, f, scan.summary, scan.damage, out)
+            else:
+                _stream(scan.path, f, scan.path.stat().st_size, out)
         out.finish(metadata_text)
     except OSError as exc:
+        if out is not None:
+            out.sink.close()
+        with contextlib.suppress(OSError):
+            target.unlink()
         raise BagWriteError(target, exc.strerror or str(exc),
-                            "The crashed files are untouched; free space and run the recovery again",
+                            "The damaged files are untouched; free space and run the recovery again",
                             exc.errno) from exc
 
 

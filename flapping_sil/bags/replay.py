@@ -13,9 +13,10 @@ Optional ``/clock`` (``clock_hz`` > 0): ticks at that wall rate carrying the bag
 being played (jumping back at each loop), for viewers running on sim time.
 
 QoS per topic comes from the offered profiles the recorder stored (channel metadata,
-else metadata.yaml): reliable / transient local only if every recorded publisher
-offered it (so every original reader still matches), history depth the largest
-offered; topics without stored QoS get ROS's default (reliable, volatile, keep last 10).
+else metadata.yaml), in any layout rosbag2 writes (:mod:`flapping_sil.bags.qos`):
+reliable / transient local only if every recorded publisher offered it (so every
+original reader still matches), history depth the largest offered; topics without
+stored QoS get ROS's default (reliable, volatile, keep last 10).
 """
 
 from __future__ import annotations
@@ -32,34 +33,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 
-import yaml
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
-from flapping_sil.bags.reader import BagError, iter_raw, mcap_files, read_metadata
+from flapping_sil.bags.qos import QosSpec, parse_profiles, playback_qos
+from flapping_sil.bags.integrity import DECODE_ERRORS
+from flapping_sil.bags.reader import BagError, check_file, iter_raw, mcap_files, read_metadata
 
 CLOCK_TOPIC = "/clock"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
-
-# rmw enum values as older rosbag2 versions stored them (integers), and by name.
-_HISTORY = {0: "keep_last", 1: "keep_last", 2: "keep_all", "system_default": "keep_last",
-            "keep_last": "keep_last", "keep_all": "keep_all"}
-_RELIABILITY = {0: "reliable", 1: "reliable", 2: "best_effort", 4: "reliable", "system_default": "reliable",
-                "reliable": "reliable", "best_effort": "best_effort", "best_available": "reliable"}
-_DURABILITY = {0: "volatile", 1: "transient_local", 2: "volatile", 4: "transient_local",
-               "system_default": "volatile", "transient_local": "transient_local", "volatile": "volatile",
-               "best_available": "transient_local"}
-
-
-@dataclass(frozen=True)
-class QosSpec:
-    """The QoS a replay publisher offers (names as rosbag2's metadata spells them)."""
-
-    history: str = "keep_last"
-    depth: int = 10
-    reliability: str = "reliable"
-    durability: str = "volatile"
-
 
 @dataclass(frozen=True)
 class TopicInfo:
@@ -98,6 +79,7 @@ class ReplayOptions:
     exclude: tuple[str, ...] = ()          # exact names, applied after selection
     remap: Mapping[str, str] = field(default_factory=dict)   # bag topic -> published topic
     clock_hz: float = 0.0                  # > 0: publish /clock at this wall rate
+    check_crc: bool = True                 # refuse a damaged bag before playing (reader module doc)
 
 
 @dataclass(frozen=True)
@@ -164,7 +146,8 @@ class ReplayPlan:
                 return
 
     def _messages(self, p: int) -> Iterator[tuple[tuple[float, int, int], ReplayEvent]]:
-        for seq, m in enumerate(iter_raw(self.summary.path, list(self.topics))):
+        # the plan checked every file's CRCs (unless told not to); each pass need not again
+        for seq, m in enumerate(iter_raw(self.summary.path, list(self.topics), check_crc=False)):
             if m.log_time < self.first_ns:
                 continue
             due = self.due_s(m.log_time, p)
@@ -183,8 +166,9 @@ class ReplayPlan:
             k += 1
 
 
-def read_summary(bag: str | Path) -> BagSummary:
-    """Topics (type, count, offered QoS, type hash) and the log-time span of a bag."""
+def read_summary(bag: str | Path, check_crc: bool = True) -> BagSummary:
+    """Topics (type, count, offered QoS, type hash) and the log-time span of a bag;
+    ``check_crc``: first refuse a file whose CRCs show damage."""
     bag = Path(bag)
     files = mcap_files(bag)
     fallback = _metadata_topics(bag)
@@ -194,12 +178,16 @@ def read_summary(bag: str | Path) -> BagSummary:
         try:
             with open(path, "rb") as f:
                 summary = make_reader(f).get_summary()
-        except (McapError, EOFError, ValueError, AssertionError, OSError) as exc:
+        except BagError:
+            raise
+        except (*DECODE_ERRORS, OSError) as exc:
             raise BagError(f"{path}: unreadable MCAP ({type(exc).__name__}: {exc}); if the recording "
                            f"crashed, run 'flapping-sil recover {bag}'") from None
         if summary is None or summary.statistics is None:
             raise BagError(f"{path}: no summary section (an unfinished recording?); "
                            f"run 'flapping-sil recover {bag}' first")
+        if check_crc:
+            check_file(path, bag)
         stats = summary.statistics
         if stats.message_count:
             start = stats.message_start_time if start is None else min(start, stats.message_start_time)
@@ -215,7 +203,7 @@ def read_summary(bag: str | Path) -> BagSummary:
             meta = fallback.get(channel.topic, {})
             profiles = channel.metadata.get("offered_qos_profiles")
             where = f"{path}: topic {channel.topic}"
-            qos = playback_qos(_qos_list(profiles or meta.get("offered_qos_profiles"), where), where)
+            qos = playback_qos(parse_profiles(profiles or meta.get("offered_qos_profiles"), where), where)
             type_name = schema.name if schema is not None else str(meta.get("type", ""))
             if not type_name:
                 raise BagError(f"{where}: no message type (no schema, not in metadata.yaml); cannot replay it")
@@ -239,43 +227,6 @@ def _metadata_topics(bag: Path) -> dict[str, dict[str, Any]]:
     return found
 
 
-def _qos_list(text: str | list[Any] | None, where: str) -> list[Any]:
-    """Offered profiles stored as a YAML string (channel metadata, old metadata.yaml) or a list."""
-    if not isinstance(text, str):
-        return text or []
-    try:
-        profiles = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise BagError(f"{where}: offered_qos_profiles is not valid YAML ({exc})") from None
-    return profiles or []
-
-
-def playback_qos(profiles: Sequence[Mapping[str, Any]] | None, where: str = "") -> QosSpec:
-    """The QoS to replay with, from the recorded publishers' offered profiles."""
-    if not profiles:
-        return QosSpec()
-    if not isinstance(profiles, Sequence) or not all(isinstance(p, Mapping) for p in profiles):
-        raise BagError(f"{where}: offered_qos_profiles is not a list of QoS mappings")
-    history, reliability, durability, depth = [], [], [], []
-    for p in profiles:
-        for table, key, out in ((_HISTORY, "history", history), (_RELIABILITY, "reliability", reliability),
-                                (_DURABILITY, "durability", durability)):
-            value = p.get(key, "system_default")
-            if value not in table:
-                raise BagError(f"{where}: offered QoS {key} {value!r} is unknown "
-                               f"(expected one of {', '.join(k for k in table if isinstance(k, str))})")
-            out.append(table[value])
-        d = p.get("depth", 0)
-        if isinstance(d, bool) or not isinstance(d, int) or d < 0:
-            raise BagError(f"{where}: offered QoS depth {d!r} is not a non-negative integer")
-        depth.append(d)
-    return QosSpec(
-        history="keep_all" if "keep_all" in history else "keep_last",
-        depth=max(1, max(depth)),
-        reliability="reliable" if all(r == "reliable" for r in reliability) else "best_effort",
-        durability="transient_local" if all(d == "transient_local" for d in durability) else "volatile")
-
-
 def parse_remap(items: Iterable[str]) -> dict[str, str]:
     """``OLD:=NEW`` strings (absolute topic names) as a mapping."""
     remap: dict[str, str] = {}
@@ -295,7 +246,7 @@ def _is_topic(name: str) -> bool:
 
 def plan_replay(bag: str | Path, options: ReplayOptions = ReplayOptions()) -> ReplayPlan:
     """Check ``options`` against the bag and return the replay plan."""
-    summary = read_summary(bag)
+    summary = read_summary(bag, options.check_crc)
     if not (math.isfinite(options.rate) and options.rate > 0):
         raise BagError(f"rate {options.rate!r}: must be a positive number (1.0 = recorded speed)")
     if not (math.isfinite(options.start_offset_s) and options.start_offset_s >= 0):
@@ -376,7 +327,8 @@ def node_arguments(bag: str | Path, options: ReplayOptions, wait_for_subscribers
     params: dict[str, Any] = {"bag": str(Path(bag).resolve()), "rate": float(options.rate),
                               "start_offset_s": float(options.start_offset_s), "loop": bool(options.loop),
                               "topics_regex": options.regex, "clock_hz": float(options.clock_hz),
-                              "wait_for_subscribers_s": float(wait_for_subscribers_s)}
+                              "wait_for_subscribers_s": float(wait_for_subscribers_s),
+                              "check_crc": bool(options.check_crc)}
     lists = {"topics": list(options.topics), "exclude": list(options.exclude),
              "remap": [f"{old}:={new}" for old, new in options.remap.items()]}
     params.update({name: items for name, items in lists.items() if items})  # [] has no ROS type

@@ -185,8 +185,10 @@ class McapFile:
     def __init__(self, path: Path, chunk_size: int, compression: str):
         self.path = path
         self.sink = _Sink(path)
+        # data-section CRC too: damage outside the chunks (message indexes) is then detectable
         self.writer = Writer(self.sink, chunk_size=chunk_size, compression=COMPRESSIONS[compression],
-                             index_types=IndexType.CHUNK | IndexType.MESSAGE | IndexType.METADATA)
+                             index_types=IndexType.CHUNK | IndexType.MESSAGE | IndexType.METADATA,
+                             enable_data_crcs=True)
         try:
             self.writer.start(profile="ros2", library="flapping_sil")
         except OSError:
@@ -196,6 +198,7 @@ class McapFile:
         self.schema_ids: dict[str, int] = {}    # type name -> schema id in this file
         self.open_chunk_bytes = 0     # estimate of the in-memory chunk, for size splitting
         self.open_chunk_messages = 0  # messages accepted but not yet in the file
+        self.open_chunk_channels: dict[int, int] = {}   # the same, per channel id
 
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
         return self.writer.register_schema(name=name, encoding=encoding, data=data)
@@ -206,6 +209,7 @@ class McapFile:
 
     def add_message(self, channel_id: int, data: bytes, log_time: int, publish_time: int, sequence: int) -> None:
         self.open_chunk_messages += 1
+        self.open_chunk_channels[channel_id] = self.open_chunk_channels.get(channel_id, 0) + 1
         self.open_chunk_bytes += len(data) + _MESSAGE_OVERHEAD
         self.info.add(log_time)
         self._tracking(lambda: self.writer.add_message(channel_id=channel_id, log_time=log_time, data=data,
@@ -238,6 +242,7 @@ class McapFile:
         finally:
             if self.sink.chunks != chunks:
                 self.open_chunk_messages = 0
+                self.open_chunk_channels = {}
                 self.open_chunk_bytes = 0
 
 
@@ -325,6 +330,12 @@ class BagWriter:
         """Messages accepted but still in memory (what a crash now would lose)."""
         return self._file.open_chunk_messages
 
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages per topic in the bag: in its files, or still in memory if no write has
+        failed (after a failure, exactly those in the files)."""
+        return {name: t.info.count for name, t in self._topics.items()}
+
     def add_topic(self, name: str, type_name: str, qos: Sequence[Mapping[str, Any]]) -> None:
         """Register a topic (idempotent for the same type; a different type is an error)."""
         self._check_open()
@@ -363,9 +374,9 @@ class BagWriter:
                                 self._failure.errno, 1)
         if self._should_split(log_time_ns):
             self._guarded(self._split)
-        self._guarded(lambda: self._file.add_message(t.channel_id, data, log_time_ns, publish_time_ns,
-                                                     t.info.count))
-        t.info.count += 1
+        sequence = t.info.count
+        t.info.count += 1        # counted as in the chunk at once: a failure takes it back off (_guarded)
+        self._guarded(lambda: self._file.add_message(t.channel_id, data, log_time_ns, publish_time_ns, sequence))
         if self.flush_interval_s and time.monotonic() - self._last_flush >= self.flush_interval_s:
             self.flush()
 
@@ -444,6 +455,11 @@ class BagWriter:
         except OSError as exc:
             lost = self._file.open_chunk_messages
             self.unwritten += lost
+            by_channel = {t.channel_id: t for t in self._topics.values()}
+            for channel_id, n in self._file.open_chunk_channels.items():
+                by_channel[channel_id].info.count -= n
+            self._file.open_chunk_messages = 0
+            self._file.open_chunk_channels = {}
             self._failure = BagWriteError(
                 self._file.path, exc.strerror or str(exc),
                 "Messages written before are kept: close the writer, free space or fix the path, and run "

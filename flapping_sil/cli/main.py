@@ -54,6 +54,8 @@ def main(argv: list[str] | None = None) -> int:
                       help="publish /clock with the bag's time (default 100 Hz) for sim-time viewers")
     play.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
                       help="wait up to S seconds for every topic to have a subscriber before playing")
+    play.add_argument("--no-crc-check", action="store_true",
+                      help="skip checking the chunk and data CRCs (faster on huge bags; damage goes unnoticed)")
 
     cmp = sub.add_parser("compare", help="score simulated against measured flights (Kajak et al. 2019 Table 3)")
     cmp.add_argument("--measured", type=Path, nargs="+", required=True, metavar="BAG", help="measured bags (repeats)")
@@ -67,6 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     cmp.add_argument("--rate", type=float, default=None, metavar="HZ", help="common rate (default: coarsest state rate)")
     cmp.add_argument("--window", type=float, nargs=2, default=None, metavar=("T0", "T1"),
                      help="aligned time window [s] (default: the span all trials cover)")
+    cmp.add_argument("--no-crc-check", action="store_true",
+                     help="skip checking the bags' chunk and data CRCs (damage then goes unnoticed)")
 
     sc = sub.add_parser("score", help="fly a controller through the reference scenarios and compare it with "
                                       "the reference bags (bags/)")
@@ -166,7 +170,8 @@ def main(argv: list[str] | None = None) -> int:
         from flapping_sil.analysis.compare_figures import plot_comparison
 
         try:
-            result = compare.compare_bags(args.measured, args.simulated, open_loop=args.open_loop,
+            result = compare.compare_bags(args.measured, args.simulated, check_crc=not args.no_crc_check,
+                                          open_loop=args.open_loop,
                                           align=args.align, rate_hz=args.rate, window=args.window,
                                           published=args.published, name=args.name)
         except compare.INPUT_ERRORS as exc:
@@ -184,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             options = ReplayOptions(rate=args.rate, start_offset_s=args.start_offset, loop=args.loop,
                                     topics=tuple(args.topics), regex=args.regex, exclude=tuple(args.exclude),
-                                    remap=parse_remap(args.remap), clock_hz=args.clock)
+                                    remap=parse_remap(args.remap), clock_hz=args.clock,
+                                    check_crc=not args.no_crc_check)
             return run_replay(args.bag, options, args.wait_for_subscribers)
         except BagError as exc:
             print(f"flapping-sil replay: {exc}", file=sys.stderr)

@@ -38,7 +38,7 @@ def record(out: Path, topics: Sequence[str] = (), regex: str = "", exclude: str 
 
     code = run_node(factory)
     if nodes:
-        counts = nodes[0].counts
+        counts = nodes[0].in_bag
         width = max((len(t) for t in counts), default=0)
         state = "left unfinished" if code else "closed"
         stream.write(f"{out}: {sum(counts.values())} messages on {len(counts)} topics, bag {state}\n")

@@ -95,7 +95,7 @@ def load_bag_setpoints(bag: str | Path, topic: str = DEFAULT_TOPIC, start_s: flo
     finite, with a known mode and a frequency in [0, ``freq_max``] (unless
     ``frequency_hz`` replaces it); outside that window the recording may hold anything.
     """
-    summary = read_summary(bag)
+    summary = read_summary(bag)          # refuses a damaged bag (CRCs checked)
     where = f"{bag} {topic}"
     if topic not in summary.topics:
         raise BagError(f"{bag}: no topic {topic} (topics: {', '.join(sorted(summary.topics))}); "
@@ -103,7 +103,7 @@ def load_bag_setpoints(bag: str | Path, topic: str = DEFAULT_TOPIC, start_s: flo
     if summary.topics[topic].type != SETPOINT_TYPE:
         raise BagError(f"{where}: has type {summary.topics[topic].type}, not {SETPOINT_TYPE}")
     rows = [(stamp_ns(msg), float(msg.pitch), float(msg.dihedral), float(msg.frequency), int(msg.mode))
-            for _, msg in iter_decoded(bag, [topic])]
+            for _, msg in iter_decoded(bag, [topic], check_crc=False)]
     if not rows:
         raise BagError(f"{where}: the topic has no messages")
     rows.sort(key=lambda r: r[0])    # stable: of equal stamps the later recorded wins (hold picks the last)

@@ -197,7 +197,9 @@ class LoggerNode(Node):
                                               self.get_parameter("exclude").value, self.get_name())
         self.drain_timeout = self.get_parameter("drain_timeout_s").value
 
-        self.counts: dict[str, int] = {}                 # topic -> messages written
+        self.counts: dict[str, int] = {}                 # topic -> messages received and handed to the writer
+        self.in_bag: dict[str, int] = {}                 # topic -> messages in the bag, once it is closed
+        self._last_log_time = 0
         self.types: dict[str, str] = {}                  # subscribed topic -> type
         self._subs: dict[str, Any] = {}
         self._registered: set[str] = set()
@@ -299,10 +301,13 @@ class LoggerNode(Node):
         per_tick = self.plan is not None and topic in TOPICS and TOPICS[topic][2]
 
         def write(data: bytes, info: dict) -> bool:
+            # log time = receive time, kept monotonic as rosbag2's writer does: topics are taken
+            # one after another, so one received earlier can be written after a later one
+            self._last_log_time = max(int(info["received_timestamp"]), self._last_log_time)
             try:
                 if topic not in self._registered:
                     self._register(topic)
-                self.writer.write(topic, data, int(info["received_timestamp"]), int(info["source_timestamp"]))
+                self.writer.write(topic, data, self._last_log_time, int(info["source_timestamp"]))
             except (BagWriteError, OSError) as exc:
                 self.fail(f"cannot write bag {getattr(exc, 'path', self.bag)}: {_reason(exc)}")
                 return False
@@ -359,7 +364,8 @@ class LoggerNode(Node):
             self.destroy_subscription(sub)
         self._subs.clear()
         lost = self.writer.unwritten if self.writer is not None else 0
-        self.get_logger().error(f"{message}; recording stopped: {sum(self.counts.values()) - lost} messages are "
+        in_file = sum(self.writer.counts.values()) if self.writer is not None else 0
+        self.get_logger().error(f"{message}; recording stopped: {in_file} messages are "
                                 f"in the file, {lost} received ones were lost with the failed write. "
                                 "Free space or choose another bag folder")
         deadline = time.monotonic() + listener_wait_s
@@ -383,7 +389,8 @@ class LoggerNode(Node):
         self.pub_diag.publish(array)
 
     def summary(self) -> str:
-        return ", ".join(f"{t} {n}" for t, n in self.counts.items()) or "no messages"
+        """Messages per topic in the bag (the writer's count: after a failed write, those in the file)."""
+        return ", ".join(f"{t} {n}" for t, n in self.in_bag.items()) or "no messages"
 
     def destroy_node(self) -> None:
         if self.writer is not None:
@@ -392,17 +399,23 @@ class LoggerNode(Node):
         super().destroy_node()
 
     def _close(self) -> None:
+        failure: BaseException | None = None
         try:
             for topic in self._subs:            # subscribed but silent: still listed, with 0 messages
                 if topic not in self._registered:
                     self._register(topic)
             self.writer.close()
         except (BagWriteError, OSError) as exc:
-            self._final_log("ERROR", f"bag {self.bag} left unfinished ({_reason(exc)}): "
-                                     f"run 'flapping-sil recover {self.bag}'; recorded: {self.summary()}")
-            self.exit_code = WRITE_FAILED
-        else:
+            failure = exc
+        self.in_bag = self.writer.counts
+        if failure is None:
             self._final_log("INFO", f"bag {self.bag}: {self.summary()}")
+        else:
+            lost = self.writer.unwritten
+            self._final_log("ERROR", f"bag {self.bag} left unfinished ({_reason(failure)}): "
+                                     f"run 'flapping-sil recover {self.bag}'; in the file: {self.summary()}"
+                                     + (f"; {lost} received messages lost with the failed write" if lost else ""))
+            self.exit_code = WRITE_FAILED
         self.writer = None
 
     def _final_log(self, level: str, text: str) -> None:

@@ -14,23 +14,30 @@ import threading
 import time
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from flapping_sil.bags import replay
+from flapping_sil.bags.qos import QosSpec
 from flapping_sil.bags.reader import BagError
 from flapping_sil.nodes import common
 
-_HISTORY = {"keep_last": HistoryPolicy.KEEP_LAST, "keep_all": HistoryPolicy.KEEP_ALL}
-_RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
-_DURABILITY = {"volatile": DurabilityPolicy.VOLATILE, "transient_local": DurabilityPolicy.TRANSIENT_LOCAL}
 
 
-def qos_of(spec: replay.QosSpec) -> QoSProfile:
-    return QoSProfile(history=_HISTORY[spec.history], depth=spec.depth,
-                      reliability=_RELIABILITY[spec.reliability], durability=_DURABILITY[spec.durability])
+def qos_of(spec: QosSpec) -> QoSProfile:
+    """rclpy's profile for a replay QoS (policy names are the enums' names in lower case)."""
+    profile = QoSProfile(history=HistoryPolicy[spec.history.upper()], depth=spec.depth,
+                         reliability=ReliabilityPolicy[spec.reliability.upper()],
+                         durability=DurabilityPolicy[spec.durability.upper()],
+                         liveliness=LivelinessPolicy[spec.liveliness.upper()])
+    for name, ns in (("deadline", spec.deadline_ns), ("lifespan", spec.lifespan_ns),
+                     ("liveliness_lease_duration", spec.liveliness_lease_ns)):
+        if ns is not None:
+            setattr(profile, name, Duration(nanoseconds=ns))
+    return profile
 
 
 def _ranged(description: str, lo: float, hi: float) -> ParameterDescriptor:
@@ -54,7 +61,9 @@ class ReplayNode(Node):
             ("remap", strings, ParameterDescriptor(description="OLD:=NEW: publish the bag's topic OLD on NEW")),
             ("clock_hz", 0.0, _ranged("publish /clock with the bag time at this rate (0: no clock)", 0.0, 1e4)),
             ("wait_for_subscribers_s", 0.0, _ranged(
-                "before playing, wait up to this long for every topic to have a subscriber", 0.0, 3600.0)))}
+                "before playing, wait up to this long for every topic to have a subscriber", 0.0, 3600.0)),
+            ("check_crc", True, ParameterDescriptor(
+                description="refuse a bag whose chunk or data CRCs show damage (false: skip the check)")))}
         bag = declared["bag"]
         if not bag:
             raise common.ConfigError(self.get_name(), "bag", "parameter not set: -p bag:=path/to/bag")
@@ -63,7 +72,7 @@ class ReplayNode(Node):
                 rate=declared["rate"], start_offset_s=declared["start_offset_s"], loop=declared["loop"],
                 topics=tuple(declared["topics"] or ()), regex=declared["topics_regex"],
                 exclude=tuple(declared["exclude"] or ()), remap=replay.parse_remap(declared["remap"] or ()),
-                clock_hz=declared["clock_hz"])
+                clock_hz=declared["clock_hz"], check_crc=declared["check_crc"])
             self.plan = replay.plan_replay(bag, options)
             classes = {t.out_name: (replay.message_class(t), t.qos) for t in self.plan.topics.values()}
         except BagError as exc:
