@@ -12,19 +12,55 @@ The paper's printed equations (Kajak et al. 2019 §3, Eq. 2-14) use an aerospace
 body frame with z pointing down the fuselage (w positive "down" in hover) and, in Eq.
 2-3, pitch positive nose-up (backward). :func:`model_to_paper` gives a state in the
 paper's plot convention; docs/model.md explains every sign.
+
+Pitch crosses topics as a quaternion (nav_msgs/Odometry), and the round trip θ → (w, y)
+→ 2·atan2(y, w) can move θ by an ulp — enough to flip one step of the autopilot's
+integer command filter. So the encoding and the continuous decoding are compiled
+kernels (:func:`pitch_quaternion`, :func:`continuous_pitch`) that the nodes call and the
+batch engine applies where the node graph sends a pitch (:func:`transported_pitch`):
+both see the same bits.
 """
 
 from __future__ import annotations
 
 import math
 
+from flapping_sil._jit import njit
+
 import numpy as np
+
+
+@njit
+def pitch_quaternion(theta):
+    """(w, y) of the pure pitch rotation θ about +y (x = z = 0)."""
+    half = 0.5 * theta
+    return math.cos(half), math.sin(half)
+
+
+@njit
+def continuous_pitch(w, y, previous):
+    """Pitch 2·atan2(y, w) of a quaternion, on the branch nearest ``previous`` (a 360° flip
+    keeps counting; the quaternion alone cannot tell 0 from 2π)."""
+    step = 2.0 * math.atan2(y, w) - previous
+    while step > math.pi:
+        step -= 2.0 * math.pi
+    while step < -math.pi:
+        step += 2.0 * math.pi
+    return previous + step
+
+
+@njit
+def transported_pitch(theta, previous):
+    """θ as a subscriber decodes it from the quaternion a publisher encoded
+    (:func:`continuous_pitch` of :func:`pitch_quaternion`)."""
+    w, y = pitch_quaternion(theta)
+    return continuous_pitch(w, y, previous)
 
 
 def pitch_to_quaternion(theta: float) -> tuple[float, float, float, float]:
     """Orientation (w, x, y, z) of the FLU body in the ENU world for pitch θ about +y."""
-    half = 0.5 * theta
-    return (math.cos(half), 0.0, math.sin(half), 0.0)
+    w, y = pitch_quaternion(float(theta))
+    return (w, 0.0, y, 0.0)
 
 
 def quaternion_to_pitch(w: float, x: float, y: float, z: float) -> float:

@@ -15,6 +15,7 @@ from flapping_sil.config import ConfigError
 from flapping_sil.engine.batch import EngineSettings, simulate
 from flapping_sil.engine.scenario import build_runs, load_scenario
 from flapping_sil.models.nimble import NimblePlant, hover_state
+from flapping_sil.sensors.mocap import MOCAP_OUT_QW, MOCAP_OUT_QY
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "config" / "scenarios"
@@ -124,11 +125,16 @@ def test_mocap_source_feeds_latent_samples(nominal):
     pitch = res.mocap["measurement"][0][:, 4]
     latency = run.mocap.latency_s
     np.testing.assert_allclose(arrivals[valid] - stamps[valid], latency)
-    # theta_meas at each tick is the pitch of the newest valid sample that has arrived
+    # theta_meas at each tick is the pitch of the newest valid sample that has arrived, as
+    # the autopilot decodes it from the sample's quaternion: 2 atan2(q_y, q_w), which the
+    # roll and yaw noise move from the Euler pitch by O(σ²) (docs/architecture.md)
+    quat = res.mocap["measurement"][0]
     for k in range(100, 1024, 37):
         t = res.time[k]
-        usable = valid & (arrivals <= t)
-        assert res["theta_meas"][0][k] == pitch[np.flatnonzero(usable)[-1]]
+        newest = np.flatnonzero(valid & (arrivals <= t))[-1]
+        decoded = 2.0 * math.atan2(quat[newest, MOCAP_OUT_QY], quat[newest, MOCAP_OUT_QW])
+        assert abs(res["theta_meas"][0][k] - decoded) <= 1e-15
+        assert abs(res["theta_meas"][0][k] - pitch[newest]) < 5 * run.mocap.attitude_noise_std ** 2
 
 
 def test_open_loop_segments_command_the_dihedral():

@@ -37,6 +37,7 @@ from flapping_sil.autopilot import estimator as est
 from flapping_sil.autopilot import paparazzi as ap
 from flapping_sil.engine.results import Results
 from flapping_sil.engine.setpoints import MODE_OPEN_LOOP
+from flapping_sil.frames import continuous_pitch, transported_pitch
 from flapping_sil.models import plant as out
 from flapping_sil.models import kernels
 from flapping_sil.models.integrators import rk4_step
@@ -63,7 +64,7 @@ SETPOINT_NAMES = ("pitch_sp", "dihedral_sp", "freq_sp", "mode")
 SP_PITCH, SP_DIH, SP_FREQ, SP_MODE = range(4)
 # Per-run loop-carried state: integer pointers and float carries.
 PTR_NEXT_EXPOSURE, PTR_NEXT_ARRIVAL, PTR_SP_SHIFT, PTR_EVENT = range(4)
-CARRY_MOCAP_PITCH, CARRY_GYRO_PITCH, CARRY_MODE = range(3)
+CARRY_MOCAP_PITCH, CARRY_GYRO_PITCH, CARRY_MODE, CARRY_TRUTH_PITCH = range(4)
 # Event table layout: set-point tick range of the segment and its threshold [rad].
 EV_START, EV_END, EV_THRESHOLD = range(3)
 
@@ -224,10 +225,11 @@ def _simulate(runs: Sequence[RunSpec], n_ticks: int, settings: EngineSettings, p
     for i in range(n_runs):
         plant0.mix(float(x[i, dih]), float(sp[sp_row[i], 0, SP_FREQ]), cmd_pending[i])
     pointers = np.zeros((n_runs, 4), dtype=np.int64)
-    carry = np.zeros((n_runs, 3))
+    carry = np.zeros((n_runs, 4))
     carry[:, CARRY_MOCAP_PITCH] = x[:, _pitch_index(plant0)]
     carry[:, CARRY_GYRO_PITCH] = x[:, _pitch_index(plant0)]
     carry[:, CARRY_MODE] = sp[sp_row, 0, SP_MODE]
+    carry[:, CARRY_TRUTH_PITCH] = x[:, _pitch_index(plant0)]
 
     bar = _progress(n_ticks * n_runs, progress)
     k0 = 0
@@ -291,14 +293,16 @@ def _run_chunk(kind, k0, k1, dt, n_sub, delay, record_every,
 @numba.njit
 def _new_scratch(n_state, n_y, n_cmd):
     """Per-run scratch: work (5, n_state), y, y_scratch, cmd, ap_out, est_out, imu_out,
-    mocap measurement, new command, the IMU sample's normals, and the views the IMU and
-    the output evaluation use every tick (made once, see _run_chunk)."""
+    mocap measurement, new command, the IMU sample's normals, the views the IMU and the
+    output evaluation use every tick (made once, see _run_chunk), and the pose the mocap
+    sees."""
     work = np.empty((5, n_state))
     y = np.empty(n_y)
     return (work, y, np.empty(n_y), np.empty(n_cmd),
             np.empty(ap.AUTOPILOT_OUT_SIZE), np.empty(est.EST_N_OUT), np.empty(imu_mod.IMU_N_OUT),
             np.empty(mocap_mod.MOCAP_N_OUT), np.empty(n_cmd), np.empty(imu_mod.IMU_N_NOISE),
-            y[out.OUT_RATE_P:out.OUT_RATE_R + 1], y[out.OUT_FORCE_X:out.OUT_FORCE_Z + 1], work[0])
+            y[out.OUT_RATE_P:out.OUT_RATE_R + 1], y[out.OUT_FORCE_X:out.OUT_FORCE_Z + 1], work[0],
+            np.empty(out.OUT_YAW - out.OUT_POS_X + 1))
 
 
 @numba.njit(inline="always", cache=True)
@@ -310,14 +314,20 @@ def _ticks(kind, k0, k1, r, cfg, rows, source, exposure, arrival, dropped, mocap
     dt, n_sub, delay, record_every = cfg
     x, p, ap_state, ap_p, est_state, est_p, imu_state, imu_p, imu_rng, mocap_p, y_prev, cmd_pending = rows
     (work, y, y_scratch, cmd, ap_out, est_out, imu_out, mocap_meas, cmd_new, imu_z,
-     y_rates, y_force, xdot) = scratch
+     y_rates, y_force, xdot, pose) = scratch
     for k in range(k0, k1):
         t = k * dt
 
-        # 1. plant outputs at t_k (independent of the command being applied).
+        # 1. plant outputs at t_k (independent of the command being applied); the pitch
+        # the mocap and a truth-fed autopilot read crosses a topic as a quaternion.
         kernels.evaluate(kind, x, cmd_pending, p, xdot, y)
+        pitch_sent = transported_pitch(y[out.OUT_PITCH], carry[r, CARRY_TRUTH_PITCH])
+        carry[r, CARRY_TRUTH_PITCH] = pitch_sent
+        pose[:] = y[out.OUT_POS_X:out.OUT_YAW + 1]
+        pose[out.OUT_PITCH - out.OUT_POS_X] = pitch_sent
         if k == 0:
             y_prev[:] = y
+            y_prev[out.OUT_PITCH] = pitch_sent
 
         # 2. IMU sample and on-board estimate.
         imu_mod.imu_sample_drawn(imu_state, imu_rng, imu_z, y_rates, y_force, y[out.OUT_FLAP_FREQ],
@@ -329,7 +339,7 @@ def _ticks(kind, k0, k1, r, cfg, rows, source, exposure, arrival, dropped, mocap
         j = pointers[r, PTR_NEXT_EXPOSURE]
         t_prev = (k - 1) * dt if k > 0 else t
         while j < exposure.shape[1] and exposure[r, j] <= t:
-            mocap_mod.mocap_measure(y_prev[out.OUT_POS_X:out.OUT_YAW + 1], y[out.OUT_POS_X:out.OUT_YAW + 1],
+            mocap_mod.mocap_measure(y_prev[out.OUT_POS_X:out.OUT_YAW + 1], pose,
                                     t_prev, t, exposure[r, j], mocap_noise[r, j], mocap_p, mocap_meas)
             if dropped[r, j]:
                 mocap_out[r, j, :] = np.nan
@@ -340,7 +350,9 @@ def _ticks(kind, k0, k1, r, cfg, rows, source, exposure, arrival, dropped, mocap
         a = pointers[r, PTR_NEXT_ARRIVAL]
         while a < j and arrival[r, a] <= t:
             if not dropped[r, a]:
-                carry[r, CARRY_MOCAP_PITCH] = mocap_out[r, a, mocap_mod.MOCAP_OUT_PITCH]
+                carry[r, CARRY_MOCAP_PITCH] = continuous_pitch(mocap_out[r, a, mocap_mod.MOCAP_OUT_QW],
+                                                               mocap_out[r, a, mocap_mod.MOCAP_OUT_QY],
+                                                               carry[r, CARRY_MOCAP_PITCH])
             a += 1
         pointers[r, PTR_NEXT_ARRIVAL] = a
 
@@ -359,7 +371,7 @@ def _ticks(kind, k0, k1, r, cfg, rows, source, exposure, arrival, dropped, mocap
                 e += 1
         pointers[r, PTR_EVENT] = e
         if source[r] == 0:
-            theta_m = y[out.OUT_PITCH]
+            theta_m = pitch_sent
             q_m = y[out.OUT_RATE_Q]
         elif source[r] == 1:
             theta_m = carry[r, CARRY_MOCAP_PITCH]
@@ -408,5 +420,6 @@ def _ticks(kind, k0, k1, r, cfg, rows, source, exposure, arrival, dropped, mocap
             c[C_Q_EST] = est_out[est.EST_OUT_Q]
         cmd_pending[:] = cmd_new if delay == 1 else cmd
         y_prev[:] = y
+        y_prev[out.OUT_PITCH] = pitch_sent
         rk4_step(kind, x, cmd, p, dt, n_sub, work, y_scratch)
 

@@ -26,10 +26,11 @@ from flapping_sil.autopilot import estimator as est
 from flapping_sil.autopilot import paparazzi as ap
 from flapping_sil.engine.batch import ATTITUDE_SOURCES, EngineSettings, RunSpec, run_seeds, tick_at
 from flapping_sil.engine.setpoints import MODE_OPEN_LOOP
+from flapping_sil.frames import continuous_pitch, transported_pitch
 from flapping_sil.models import plant as out
 from flapping_sil.models.integrators import new_work, rk4_step
 from flapping_sil.sensors import imu as imu_mod
-from flapping_sil.sensors.mocap import MOCAP_OUT_PITCH, MocapSample, MocapStream
+from flapping_sil.sensors.mocap import MOCAP_OUT_PITCH, MOCAP_OUT_QW, MOCAP_OUT_QY, MocapSample, MocapStream
 
 
 class PlantSide:
@@ -192,12 +193,21 @@ def fly(run: RunSpec, n_ticks: int, settings: EngineSettings = EngineSettings())
     imus = np.empty((n_ticks, imu_mod.IMU_N_OUT))
     commands = np.empty((n_ticks, run.plant.n_input))
     status: dict[str, list[float]] = {}
+    # what the subscribers decode from the quaternions of /ground_truth and /mocap/odometry
+    theta0 = float(plant.x[run.plant.state_names.index("theta")])
+    truth_pitch = mocap_pitch = theta0
     for k in range(n_ticks):
         states[k] = plant.x
         y, imu = plant.outputs()
-        arrived = mocap.push(plant.time, y)
+        sent = y.copy()
+        sent[out.OUT_PITCH] = truth_pitch = transported_pitch(y[out.OUT_PITCH], truth_pitch)
+        arrived = []
+        for sample in mocap.push(plant.time, sent):
+            m = sample.measurement.copy()
+            m[MOCAP_OUT_PITCH] = mocap_pitch = continuous_pitch(m[MOCAP_OUT_QW], m[MOCAP_OUT_QY], mocap_pitch)
+            arrived.append(sample._replace(measurement=m))
         setpoint = pilot.setpoint(k, float(imu[imu_mod.IMU_OUT_GYRO + 1]))
-        command, st = autopilot.step(y, imu, arrived, setpoint)
+        command, st = autopilot.step(sent, imu, arrived, setpoint)
         for name, value in {**st, **setpoint}.items():
             status.setdefault(name, []).append(value)
         outputs[k], imus[k] = y, imu

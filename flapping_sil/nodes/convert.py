@@ -15,7 +15,7 @@ import numpy as np
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, JointState
 
-from flapping_sil.frames import pitch_to_quaternion, quaternion_to_pitch
+from flapping_sil.frames import continuous_pitch, pitch_to_quaternion
 from flapping_sil.models import plant as out
 from flapping_sil.sensors import imu as imu_mod
 from flapping_sil.sensors import mocap as mocap_mod
@@ -66,8 +66,8 @@ class PitchUnwrapper:
         self.value = initial
 
     def __call__(self, q) -> float:
-        wrapped = quaternion_to_pitch(q.w, q.x, q.y, q.z)
-        self.value += math.remainder(wrapped - self.value, 2.0 * math.pi)
+        # the batch engine decodes with the same kernel (flapping_sil.frames), bit for bit
+        self.value = continuous_pitch(float(q.w), float(q.y), self.value)
         return self.value
 
 
