@@ -181,3 +181,16 @@ def test_numerics_do_not_import_matplotlib():
     code = ("import sys, flapping_sil.analysis.trim, flapping_sil.analysis.linearise, "
             "flapping_sil.analysis.stability; sys.exit('matplotlib' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_map_reports_the_trims_speeds_against_the_wing_speed():
+    # where the linear drag holds (§3.1): |u|/U and |w|/U of each level trim, U = Φ f R
+    p = NimbleParams()
+    smap = stability_map(p, [0.0, 1.0, 3.0], [0.0654])
+    assert smap.wing_speed_ratio_u[0] == 0.0 and smap.wing_speed_ratio_w[0] == 0.0
+    for i, v in enumerate(smap.speeds):
+        if not smap.trim_failed[i]:
+            u_wing = p.wing_speed(smap.trim_frequency[i])
+            assert smap.wing_speed_ratio_u[i] == pytest.approx(abs(v * np.cos(smap.trim_pitch[i])) / u_wing)
+            assert smap.wing_speed_ratio_w[i] == pytest.approx(abs(v * np.sin(smap.trim_pitch[i])) / u_wing)
+    assert smap.wing_speed_ratio_u[2] > smap.wing_speed_ratio_u[1] > 0.0

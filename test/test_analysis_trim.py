@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from flapping_sil.analysis.trim import (
-    RESIDUAL_TOL, TrimError, hover_trim, level_flight_trim, trim_residual,
+    RESIDUAL_TOL, TrimError, hover_trim, level_flight_trim, steady_flight_trim, trim_residual,
 )
 from flapping_sil.models.nimble import (
     S_PHASE, S_X, S_Z, NimbleParams, NimblePlant, hover_frequency, hover_state,
@@ -178,3 +178,22 @@ def test_missing_trim_raises_a_clear_error():
         hover_trim(weak)
     assert err.value.reason == "frequency_limit"
     assert isinstance(err.value, ValueError)
+
+
+def test_a_root_a_full_turn_of_dihedral_away_is_the_same_trim():
+    # γ enters only through sin/cos: fsolve may land 2πk away; that is no limit breach
+    # (regression: 'the servo dihedral would be 2521°' at 2.5 m/s, 22 Hz, quasi-steady drag)
+    p = dataclasses.replace(NimbleParams(), drag_model="quasi_steady")
+    trim = steady_flight_trim(p, 2.5, 22.0)
+    assert abs(trim.dihedral) < math.radians(18.0)
+    assert trim.residual < 1e-9
+
+
+def test_continuation_from_a_nearby_trim_finds_what_the_closed_form_start_misses():
+    p = dataclasses.replace(NimbleParams(), drag_model="quasi_steady")
+    # from the linear drag's closed-form balances fsolve lands on a wings-reversed root
+    # (γ ≈ 137°) at 5.5 m/s here; started from the trim at 5 m/s it finds the real one
+    near = steady_flight_trim(p, 5.0, 16.59)
+    trim = steady_flight_trim(p, 5.5, 16.59, guess=near)
+    assert trim.residual < 1e-9 and trim.speed == 5.5
+    assert near.dihedral < trim.dihedral < math.radians(18.0)

@@ -496,8 +496,10 @@ def test_the_shipped_reference_bags_are_the_documented_ones() -> None:
     documented = documented_reference_bags()
     assert len(documented) == 18 and len(set(documented)) == 18     # a new scenario: update this too
     assert REFERENCE_BAGS == documented
-    scenarios = {p.stem for p in (ROOT / "config/scenarios").glob("*.yaml")}
-    assert {bag.parent.name for bag in REFERENCE_BAGS} == scenarios       # every shipped scenario has its bags
+    from flapping_sil.cli.reproduce import SCENARIO_ORDER
+
+    # every scenario of the paper has its bags (hover_hold is the claims' own, without a step)
+    assert {bag.parent.name for bag in REFERENCE_BAGS} == set(SCENARIO_ORDER)
 
 
 @pytest.fixture(scope="module")

@@ -128,7 +128,7 @@ def test_cli_json_has_one_object_per_claim_and_the_exit_status_follows_the_verdi
     assert [r["id"] for r in records] == [c.id for c in CLAIMS]
     for r in records:
         assert {"id", "paper", "value", "tolerance", "pass"} <= set(r)
-        assert isinstance(r["pass"], bool) and isinstance(r["value"], float)
+        assert isinstance(r["pass"], bool) and (r["value"] is None or isinstance(r["value"], float))
     assert done.returncode == (0 if all(r["pass"] for r in records) else 1) == 1
 
 

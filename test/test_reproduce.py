@@ -162,12 +162,14 @@ def test_scenario_summary_is_consistent_with_its_runs():
 
 
 # ------------------------------------------------ flapping-sil reproduce, small
+SHIPPED_C_CORR = nimble.load_params(config_dir() / "nimble" / "closed_loop.yaml").dihedral_correction
+
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
     root = tmp_path_factory.mktemp("reproduce")
     args = ["reproduce", "--out-bags", str(root / "bags"), "--report", str(root / "docs" / "reproduction.md"),
             "--out", str(root / "out"), "--scenarios", "step_30_nominal", "open_loop_flip", "--repeats", "2",
-            "--c-corr", "0", "0.175"]
+            "--c-corr", "0", str(SHIPPED_C_CORR), "0.175"]
     assert main(args) == 0
     return root
 
@@ -184,11 +186,11 @@ def test_reproduce_writes_report_figures_and_bags(reproduced):
     peak = summary["scenarios"]["step_30_nominal"]["nominal"]["metrics"]["theta_peak_deg"]
     assert f"| step_30_nominal | nominal | {peak['mean']:.1f} ± {peak['std']:.1f} |" in report
     sweep = {p["c_corr"]: p for p in summary["c_corr_sweep"]}
-    assert set(sweep) == {0.0, 0.175}
+    assert set(sweep) == {0.0, SHIPPED_C_CORR, 0.175}
     assert sweep[0.175]["metrics"]["theta_end_deg"]["mean"] > sweep[0.0]["metrics"]["theta_end_deg"]["mean"]
     assert re.search(r"\| \+0\.175 \| " + re.escape(f"{sweep[0.175]['metrics']['theta_peak_deg']['mean']:.1f}"), report)
     # the sweep used the same runs as the scenario for the shipped c_corr
-    assert sweep[0.175]["metrics"]["theta_peak_deg"]["values"] == pytest.approx(peak["values"])
+    assert sweep[SHIPPED_C_CORR]["metrics"]["theta_peak_deg"]["values"] == pytest.approx(peak["values"])
     total = sum(f.stat().st_size for f in (reproduced / "bags").rglob("*") if f.is_file())
     assert f"**{total / 1e6:.2f} MB**" in report
     # every run has its full bag; the chain check ran on them
@@ -235,3 +237,19 @@ def test_reproduce_bad_arguments_exit_2(tmp_path, capsys):
     assert "no scenario 'no_such_scenario'" in capsys.readouterr().err
     assert main(base + ["--scenarios", "step_30_nominal", "--repeats", "1"]) == 2
     assert "at least 2" in capsys.readouterr().err
+
+
+def test_drag_model_trims_find_the_fast_steady_flights_for_both_models():
+    # continuation along speed: every set point of §4.4/§4.6 has its steady flight, and the
+    # quasi-steady drag, equal below U, flies slower wherever the speed exceeds U
+    from flapping_sil.analysis.reproduce import drag_model_trims
+    from flapping_sil.models.nimble import NimbleParams
+
+    p = NimbleParams()
+    rows = drag_model_trims(p, [math.radians(s) for s in (15, 30, 60, 70)], 0.511, 0.1635, 22.0)
+    assert all(r.equilibrium is not None for r in rows)
+    by = {(r.drag_model, round(math.degrees(r.pitch_sp))): r for r in rows}
+    for sp in (30, 60, 70):
+        lin, qs = by[("linear", sp)], by[("quasi_steady", sp)]
+        assert lin.w_ratio > 1.0
+        assert qs.equilibrium.trim.speed < lin.equilibrium.trim.speed

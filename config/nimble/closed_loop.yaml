@@ -21,6 +21,6 @@ thrust_c2: -0.0449          # N per wing pair
 freq_min_hz: 0.0
 freq_max_hz: 22.0           # §2
 gravity: 9.81               # m/s^2 (Paparazzi's value)
-drag_model: linear          # the paper's; quasi_steady continues it beyond |v| = U (docs/model.md §8)
+drag_model: linear          # the paper's; quasi_steady continues it beyond |v| = U (docs/model.md §11)
 flap_amplitude_deg: 40.0    # Φ in U = Φ f R (Fig. 5)
 wing_length: 0.14           # m, R (Table 1)

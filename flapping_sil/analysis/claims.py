@@ -30,7 +30,7 @@ from scipy.signal import find_peaks
 from flapping_sil.analysis.linearise import closed_loop_matrix
 from flapping_sil.analysis.trim import hover_trim
 from flapping_sil.engine.batch import simulate
-from flapping_sil.engine.scenario import Scenario, build_runs, load_scenario
+from flapping_sil.engine.scenario import Scenario, build_runs, load_scenario, merge
 from flapping_sil.models.nimble import NimbleParams, hover_frequency
 from flapping_sil.paths import resolve
 
@@ -80,14 +80,18 @@ class Flights:
 
     ``closed_loop_params`` replaces the closed-loop set of every §4 scenario (each
     variant's own overrides and the battery configurations still apply on top);
-    ``overrides`` are plant keys set in every §4 scenario (e.g. ``dihedral_correction``).
+    ``overrides`` are plant keys set in every §4 scenario (e.g. ``dihedral_correction``),
+    ``autopilot_overrides`` autopilot keys merged under each variant's own (e.g.
+    ``attitude_source``).
     """
 
     def __init__(self, closed_loop_params: NimbleParams | None = None,
                  overrides: Mapping[str, Any] | None = None, repeats: int | None = None,
-                 scenario_dir: str | Path | None = None) -> None:
+                 scenario_dir: str | Path | None = None,
+                 autopilot_overrides: Mapping[str, Any] | None = None) -> None:
         self.closed_loop_params = closed_loop_params
         self.overrides = dict(overrides or {})
+        self.autopilot_overrides = dict(autopilot_overrides or {})
         self.repeats = repeats
         self.scenario_dir = scenario_dir
         self._flown: dict[str, dict[str, list[Trial]]] = {}
@@ -104,6 +108,8 @@ class Flights:
                     sc = dataclasses.replace(sc, plant_params=self.closed_loop_params)
                 if self.overrides:
                     sc = dataclasses.replace(sc, plant_params=dataclasses.replace(sc.plant_params, **self.overrides))
+                if self.autopilot_overrides:
+                    sc = dataclasses.replace(sc, autopilot_data=merge(sc.autopilot_data, self.autopilot_overrides))
             self._scenarios[name] = sc
         return self._scenarios[name]
 
@@ -340,7 +346,8 @@ def _fast_forward_oscillates(f: Flights) -> tuple[float, bool, str]:
     late = [oscillation(t, *LATE_WINDOW_S) for t in trials]
     amp_early = float(np.mean([a for a, _ in early]))
     amp = float(np.mean([a for a, _ in late]))
-    freq = float(np.nanmean([fr for _, fr in early + late]))
+    freqs = [fr for _, fr in early + late if math.isfinite(fr)]
+    freq = float(np.mean(freqs)) if freqs else math.nan
     sustained = amp >= 0.7 * amp_early
     ok = sustained and 15.0 <= amp <= 60.0 and 0.5 <= freq <= 2.0
     return amp, ok, (f"amplitude {amp:.0f}° ({'sustained' if sustained else 'decaying'}: {amp_early:.0f}° "
@@ -518,11 +525,14 @@ class SweepPoint:
 
 
 def sweep(values: Sequence[float], closed_loop_params: NimbleParams | None = None,
-          repeats: int | None = None) -> list[SweepPoint]:
-    """Every claim at each c_corr (``dihedral_correction``) in ``values``, all else equal."""
+          repeats: int | None = None, overrides: Mapping[str, Any] | None = None,
+          autopilot_overrides: Mapping[str, Any] | None = None) -> list[SweepPoint]:
+    """Every claim at each c_corr (``dihedral_correction``) in ``values``, all else equal
+    (``overrides``/``autopilot_overrides``: another reading, as in :class:`Flights`)."""
     points = []
     for c in values:
-        flights = Flights(closed_loop_params, {"dihedral_correction": float(c)}, repeats)
+        flights = Flights(closed_loop_params, {**(overrides or {}), "dihedral_correction": float(c)}, repeats,
+                          autopilot_overrides=autopilot_overrides)
         points.append(SweepPoint(float(c), tuple(check(flights))))
     return points
 
@@ -538,12 +548,13 @@ class Calibration:
 
 
 def calibrate(values: Sequence[float], closed_loop_params: NimbleParams | None = None,
-              repeats: int | None = None) -> Calibration:
-    """Sweep c_corr over ``values`` (ascending) and identify it (see :class:`Calibration`)."""
+              repeats: int | None = None, overrides: Mapping[str, Any] | None = None,
+              autopilot_overrides: Mapping[str, Any] | None = None) -> Calibration:
+    """Sweep c_corr over ``values`` and identify it (see :class:`Calibration`)."""
     values = sorted(float(v) for v in values)
     if not values:
         raise ClaimError("no c_corr values to calibrate over")
-    points = tuple(sweep(values, closed_loop_params, repeats))
+    points = tuple(sweep(values, closed_loop_params, repeats, overrides, autopilot_overrides))
     ok = [p for p in points if p.passed]
     if not ok:
         return Calibration(points, None, None)

@@ -63,6 +63,19 @@ def display_unit(name: str) -> tuple[float, str]:
     return 1.0, ""
 
 
+def _first_crossing(x: np.ndarray, y: np.ndarray, level: float) -> float | None:
+    """Smallest x where y (NaN: unknown) first reaches ``level``, interpolated; None if never."""
+    ok = np.isfinite(y)
+    x, y = x[ok], y[ok]
+    above = np.flatnonzero(y >= level)
+    if above.size == 0:
+        return None
+    i = int(above[0])
+    if i == 0:
+        return float(x[0])
+    return float(np.interp(level, [y[i - 1], y[i]], [x[i - 1], x[i]]))
+
+
 def plot_stability_map(
     smap: StabilityMap,
     path: str | Path,
@@ -74,7 +87,8 @@ def plot_stability_map(
 
     Colour: max real part [1/s] (diverging, white at 0); black contour at 0 = stability
     boundary; dashed lines at the nominal K_D and 2.5× it; speeds without trim greyed
-    out. For a map with a K_P axis, ``kp_index`` picks the K_P slice.
+    out; vertical lines where u/U and w/U of the trim reach 1 and 2 (the linear drag's
+    validity, §3.1). For a map with a K_P axis, ``kp_index`` picks the K_P slice.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -97,6 +111,11 @@ def plot_stability_map(
         ax.axvspan(smap.speeds[i] - half, smap.speeds[i] + half, color="0.8", lw=0)
     if smap.trim_failed.any():
         ax.plot([], [], color="0.8", lw=6, label="no level trim")
+    for ratio, name, colour in ((smap.wing_speed_ratio_u, "u", "tab:green"), (smap.wing_speed_ratio_w, "w", "tab:purple")):
+        for level, style in ((1.0, "-"), (2.0, "--")):
+            v = _first_crossing(smap.speeds, ratio, level)
+            if v is not None:
+                ax.axvline(v, color=colour, ls=style, lw=1.2, label=f"{name}/U = {level:g} (U = Φ f R)")
     for kd, style, label in ((nominal_kd, "--", f"nominal K_D = {nominal_kd:g} s"),
                              (2.5 * nominal_kd, ":", f"2.5 × nominal = {2.5 * nominal_kd:.4g} s")):
         ax.axhline(kd, color="k", ls=style, lw=1.0, label=label)

@@ -41,7 +41,7 @@ from flapping_sil.engine.scenario import Scenario, Variant, build_runs
 from flapping_sil.engine.setpoints import MODE_OPEN_LOOP
 from flapping_sil.models.nimble import NimbleParams
 
-__all__ = ["ALIGNED_SIGNALS", "Equilibrium", "ReproduceError", "ScenarioResult", "Stat", "SweepPoint",
+__all__ = ["ALIGNED_SIGNALS", "DragTrim", "Equilibrium", "drag_model_trims", "ReproduceError", "ScenarioResult", "Stat", "SweepPoint",
            "VariantResult", "open_loop_response", "with_dihedral_correction", "pd_equilibrium", "run_scenario", "step_response",
            "sweep_dihedral_correction"]
 
@@ -132,15 +132,18 @@ def summarise(scenario: str, variant: str, results: Results, rows: Sequence[int]
         if bad:
             raise ReproduceError(f"{scenario}/{variant} run {i}: {', '.join(bad)} became non-finite (the "
                                  "simulation diverged); check the variant's parameters")
-    closed_loop = all(np.all(t["mode"] != MODE_OPEN_LOOP) for t in trials)
+    # a closed-loop step response needs a pitch step (the climb holds θ_sp = 0 throughout)
+    closed_loop = all(np.all(t["mode"] != MODE_OPEN_LOOP) and np.any(np.diff(t["pitch_sp"]) != 0) for t in trials)
     dt = float(results.time[1] - results.time[0])
     if closed_loop:
         offsets = [metrics.align_at_threshold(t["time"], t["theta_ref"]) for t in trials]
         alignment = "where θ_ref first reaches 10° (Kajak et al. 2019 §4.3)"
         per_repeat = [step_response(t, t0) for t, t0 in zip(trials, offsets)]
     else:
-        offsets = [first_command_change(t) for t in trials]
-        alignment = "at the first change of a pilot command"
+        held = [not _commands_change(t) for t in trials]
+        offsets = [float(t["time"][0]) if h else first_command_change(t) for t, h in zip(trials, held)]
+        alignment = ("at the start (the set point is held throughout)" if all(held)
+                     else "at the first change of a pilot command")
         per_repeat = [open_loop_response(t, t0) for t, t0 in zip(trials, offsets)]
     # the window every trial covers, so the mean ± std is over all repeats everywhere
     before = min(BEFORE_S, *(t0 - float(t["time"][0]) for t, t0 in zip(trials, offsets)))
@@ -228,6 +231,10 @@ def _settled_from(x: np.ndarray, final: float, band: float) -> int | None:
     return i if i < x.size else None
 
 
+def _commands_change(trial: Mapping[str, np.ndarray]) -> bool:
+    return any(np.any(trial[n] != trial[n][0]) for n in ("pitch_sp", "dihedral_sp", "freq_sp", "mode"))
+
+
 def first_command_change(trial: Mapping[str, np.ndarray]) -> float:
     """Time of the first tick at which any pilot set point differs from the first one."""
     changed = np.zeros(len(trial["time"]), dtype=bool)
@@ -286,26 +293,43 @@ def pd_equilibrium(params: NimbleParams, pitch_sp: float, kp: float, kd: float, 
     stability; None if no steady flight on 0..``max_speed`` m/s satisfies it."""
     limit = math.radians(params.dihedral_limit_deg)
 
-    def gap(speed: float) -> float:
-        trim = steady_flight_trim(params, speed, frequency)
+    def trim_at(speed: float, guess: TrimPoint | None) -> TrimPoint:
+        try:
+            return steady_flight_trim(params, speed, frequency, guess)
+        except TrimError:
+            if guess is None:
+                raise
+            return steady_flight_trim(params, speed, frequency)
+
+    def held(trim: TrimPoint) -> float:     # zero where the PD holds this trim
         return trim.dihedral - float(np.clip(kp * (pitch_sp - trim.pitch), -limit, limit))
 
+    def gap(speed: float, guess: TrimPoint | None = None) -> float:
+        return held(trim_at(speed, guess))
+
+    # along the speeds, each trim starts from the last one found (continuation)
     speeds = np.linspace(0.0, max_speed, n)
-    values = []
+    values, trims = [], []
+    last: TrimPoint | None = None
     for v in speeds:
         try:
-            values.append(gap(float(v)))
+            trim = trim_at(float(v), last)
+            last = trim
+            values.append(held(trim))
         except TrimError:
             values.append(math.nan)
+        trims.append(last)
     root = None
     for i in range(len(speeds) - 1):
         a, b = values[i], values[i + 1]
         if math.isfinite(a) and math.isfinite(b) and a * b <= 0.0:
-            root = optimize.brentq(gap, float(speeds[i]), float(speeds[i + 1]), xtol=1e-10) if a != b else speeds[i]
+            root = (optimize.brentq(gap, float(speeds[i]), float(speeds[i + 1]), args=(trims[i],), xtol=1e-10)
+                    if a != b else speeds[i])
+            guess = trims[i]
             break
     if root is None:
         return None
-    trim = steady_flight_trim(params, float(root), frequency)
+    trim = trim_at(float(root), guess)
     try:
         eig = np.linalg.eigvals(closed_loop_matrix(params, trim, kp, kd))
     except SaturatedTrimError:
@@ -360,3 +384,30 @@ def sweep_dihedral_correction(scenario: Scenario, values: Sequence[float], repea
         span = (float(smap.speeds[ok].min()), float(smap.speeds[ok].max())) if ok.any() else (math.nan, math.nan)
         points.append(SweepPoint(float(c), vr, eq, level, span))
     return points
+
+
+@dataclass(frozen=True)
+class DragTrim:
+    """Steady flight a PD loop holds at one pitch set point, with one drag model."""
+
+    pitch_sp: float            # rad
+    drag_model: str
+    equilibrium: Equilibrium | None
+    u_ratio: float             # |u| / U, U = Φ f R (§3.1)
+    w_ratio: float
+
+
+def drag_model_trims(params: NimbleParams, pitch_sps: Sequence[float], kp: float, kd: float,
+                     frequency: float, models: Sequence[str] = ("linear", "quasi_steady"),
+                     max_speed: float = 15.0) -> list[DragTrim]:
+    """:func:`pd_equilibrium` at each set point (rad) for each drag model, with where the
+    steady flight sits against the wing speed."""
+    out = []
+    u_wing = params.wing_speed(frequency)
+    for model in models:
+        p = dataclasses.replace(params, drag_model=model)
+        for sp in pitch_sps:
+            eq = pd_equilibrium(p, float(sp), kp, kd, frequency, max_speed=max_speed, n=301)
+            ratios = (abs(eq.trim.u) / u_wing, abs(eq.trim.w) / u_wing) if eq else (math.nan, math.nan)
+            out.append(DragTrim(float(sp), model, eq, *ratios))
+    return out

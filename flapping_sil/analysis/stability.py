@@ -58,6 +58,8 @@ class StabilityMap:
         fail_reasons: per speed, the TrimError reason or "" (tuple of str).
         reason_counts: number of masked speeds per reason.
         trim_pitch, trim_dihedral, trim_dihedral_effective, trim_frequency: per speed
+        wing_speed_ratio_u, wing_speed_ratio_w: |u|/U and |w|/U of each trim, U = Φ f R
+            (the linear drag holds to ≈ 1, acceptably to 2: §3.1)
             [rad, rad, rad, Hz] (NaN where masked).
         filter: whether the command filter was in the loop.
         filter_cutoff_hz: its cutoff [Hz].
@@ -78,6 +80,8 @@ class StabilityMap:
     trim_dihedral: FloatArray
     trim_dihedral_effective: FloatArray
     trim_frequency: FloatArray
+    wing_speed_ratio_u: FloatArray
+    wing_speed_ratio_w: FloatArray
     filter: bool
     filter_cutoff_hz: float
     dihedral_correction: float
@@ -138,7 +142,7 @@ def stability_map(
     omega = np.full((n_v, n_kd, n_kp), np.nan)
     failed = np.zeros(n_v, dtype=bool)
     reasons = [""] * n_v
-    pitch, dih, dih_eff, freq = (np.full(n_v, np.nan) for _ in range(4))
+    pitch, dih, dih_eff, freq, ratio_u, ratio_w = (np.full(n_v, np.nan) for _ in range(6))
 
     for i, speed in enumerate(v):
         try:
@@ -152,6 +156,8 @@ def stability_map(
             continue
         pitch[i], dih[i] = trim.pitch, trim.dihedral
         dih_eff[i], freq[i] = trim.dihedral_effective, trim.frequency
+        # where the linear drag holds (§3.1): body speeds against the wing speed U = Φ f R
+        ratio_u[i], ratio_w[i] = (abs(c) / params.wing_speed(trim.frequency) for c in (trim.u, trim.w))
         a_cl = closed_loop_matrices(a_r, b_r, kp_g, kd_g, filter_cutoff_hz, filter,
                                     input_index=U_DIH)
         lam = np.linalg.eigvals(a_cl)                    # (n_kd, n_kp, n)
@@ -169,5 +175,6 @@ def stability_map(
         min_damping=min_zeta, least_damped_omega=omega, trim_failed=failed,
         fail_reasons=tuple(reasons), reason_counts=dict(Counter(r for r in reasons if r)),
         trim_pitch=pitch, trim_dihedral=dih, trim_dihedral_effective=dih_eff,
-        trim_frequency=freq, filter=bool(filter), filter_cutoff_hz=float(filter_cutoff_hz),
+        trim_frequency=freq, wing_speed_ratio_u=ratio_u, wing_speed_ratio_w=ratio_w,
+        filter=bool(filter), filter_cutoff_hz=float(filter_cutoff_hz),
         dihedral_correction=float(params.dihedral_correction), has_kp_axis=has_kp_axis)

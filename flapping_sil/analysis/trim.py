@@ -264,8 +264,11 @@ def level_flight_trim(params: NimbleParams, speed: float, frequency: float | Non
     return steady_flight_trim(params, speed, frequency)
 
 
-def steady_flight_trim(params: NimbleParams, speed: float, frequency: float | None = None) -> TrimPoint:
-    """Implementation of :func:`level_flight_trim` (same arguments and errors)."""
+def steady_flight_trim(params: NimbleParams, speed: float, frequency: float | None = None,
+                       guess: TrimPoint | None = None) -> TrimPoint:
+    """Implementation of :func:`level_flight_trim` (same arguments and errors); ``guess``, a
+    trim at a nearby speed, starts the solver there instead of at the closed-form balances
+    (continuation along speed, where those balances are far off, e.g. beyond the linear drag)."""
     speed = float(speed)
     if not math.isfinite(speed):
         raise ValueError(f"speed must be finite, got {speed!r}")
@@ -298,6 +301,9 @@ def steady_flight_trim(params: NimbleParams, speed: float, frequency: float | No
         def unpack(z: np.ndarray) -> tuple[float, float, float, float]:
             return float(z[0]), float(z[1]), f_fix, float(z[2])
 
+    if guess is not None:
+        z0 = np.array([guess.pitch, guess.dihedral, guess.frequency if frequency is None else guess.climb_rate])
+
     def residual(z: np.ndarray) -> np.ndarray:
         theta, gam_servo, freq, climb = unpack(z)
         u = speed * math.cos(theta) - climb * math.sin(theta)
@@ -309,6 +315,8 @@ def steady_flight_trim(params: NimbleParams, speed: float, frequency: float | No
 
     z, _, ier, msg = optimize.fsolve(residual, z0, xtol=1e-14, full_output=True)
     theta, gam_servo, freq, climb = unpack(z)
+    # γ enters only through sin and cos: a root 2πk away is the same trim, not a limit breach
+    gam_servo = math.remainder(gam_servo, 2.0 * math.pi)
     if not (ier == 1 or np.max(np.abs(residual(z))) < 1e-13) or abs(theta) >= 0.5 * math.pi:
         raise TrimError(REASON_NO_SOLUTION, speed, f"fsolve did not converge ({msg.strip()})")
     _check_limits(params, speed, gam_servo, freq)

@@ -7,6 +7,7 @@ Prints a table claim | paper | this model | verdict (or one JSON object per clai
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -19,7 +20,8 @@ from flapping_sil.models.nimble import load_params
 def verdict_record(v: Verdict) -> dict:
     """The JSON form of one verdict."""
     return {"id": v.claim.id, "section": v.claim.section, "paper": v.claim.paper,
-            "scenarios": list(v.claim.scenarios), "metric": v.claim.metric, "value": v.value,
+            "scenarios": list(v.claim.scenarios), "metric": v.claim.metric,
+            "value": v.value if math.isfinite(v.value) else None,   # JSON has no NaN
             "shown": v.shown, "tolerance": v.claim.tolerance, "pass": v.passed}
 
 

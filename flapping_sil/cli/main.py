@@ -1,4 +1,4 @@
-"""``flapping-sil``: simulate, fly the node graph, record, replay, recover, import, compare, score and reproduce."""
+"""``flapping-sil``: simulate, fly the node graph, record, replay, recover, import, compare, score, check the paper's claims and reproduce."""
 
 from __future__ import annotations
 
@@ -111,6 +111,15 @@ def main(argv: list[str] | None = None) -> int:
     rcv = sub.add_parser("recover", help="rebuild a valid bag from a crashed recording (originals kept as *.crashed)")
     rcv.add_argument("bag", type=Path, help="bag folder")
 
+    clm = sub.add_parser("claims", help="check the paper's claims about its model against a parameter set "
+                                        "(exit 1 when one fails)")
+    clm.add_argument("--params", type=Path, default=None,
+                     help="closed-loop plant parameter YAML for the §4 scenarios (default: config/nimble/closed_loop.yaml; "
+                          "Table 2's literal set: config/nimble/closed_loop_table2.yaml)")
+    clm.add_argument("--json", action="store_true", help="one JSON object per claim (id, paper, value, tolerance, pass)")
+    clm.add_argument("--only", nargs="+", default=None, metavar="ID", help="check only these claims")
+    clm.add_argument("--repeats", type=int, default=None, help="repeats per variant (default: each scenario's)")
+
     repro = sub.add_parser("reproduce", help="every paper scenario with repeats, the c_corr sweep, reference bags, "
                                              "docs/reproduction.md")
     repro.add_argument("--out-bags", type=Path, default=Path("bags"), help="folder for the reference bags")
@@ -124,6 +133,10 @@ def main(argv: list[str] | None = None) -> int:
                        help="c_corr values of the sweep on step_30_nominal (none: skip the sweep)")
 
     args = parser.parse_args(argv)
+    if args.command == "claims":
+        from flapping_sil.cli.claims import run_claims
+
+        return run_claims(args.params, args.json, args.only, args.repeats)
     if args.command == "reproduce":
         from flapping_sil.analysis.compare import INPUT_ERRORS
         from flapping_sil.analysis.reproduce import ReproduceError

@@ -30,11 +30,14 @@ from flapping_sil.analysis.reproduce import (  # noqa: E402
     ReproduceError, ScenarioResult, SweepPoint, VariantResult, run_scenario, sweep_dihedral_correction,
     with_dihedral_correction,
 )
+from flapping_sil.cli.claims_report import claims_sections  # noqa: E402
 from flapping_sil.bags.export import (  # noqa: E402
     ALL_TOPICS, TOPIC_ACTUATOR_STATE, TOPIC_GROUND_TRUTH, TOPIC_SETPOINT, TOPIC_STATUS, export_run,
     run_custom_data,
 )
 from flapping_sil.engine.scenario import load_scenario  # noqa: E402
+from flapping_sil.models.nimble import load_params  # noqa: E402
+from flapping_sil.engine.setpoints import MODE_OPEN_LOOP  # noqa: E402
 from flapping_sil.paths import config_dir  # noqa: E402
 
 #: Kajak et al. 2019 §4.3-4.6 and §3.6, in the paper's order (file stems in config/scenarios).
@@ -43,13 +46,11 @@ SCENARIO_ORDER = ("step_15", "step_30_nominal", "step_45", "step_60", "configura
 #: What compare needs (flight state, set point, θ_ref, actuators), at 128 Hz: small bags.
 REFERENCE_TOPICS = (TOPIC_GROUND_TRUTH, TOPIC_SETPOINT, TOPIC_STATUS, TOPIC_ACTUATOR_STATE)
 REFERENCE_EVERY = 4
-C_CORR_VALUES = (-0.175, -0.1, 0.0, 0.1, 0.175)
+C_CORR_VALUES = (-0.175, -0.1, 0.0, 0.094, 0.175)
 #: c_corr values the open-loop manoeuvres are also flown with (Table 2's, zero, its opposite).
 OPEN_LOOP_C_CORR = (0.175, 0.0, -0.175)
 SWEEP_SCENARIO = "step_30_nominal"
 FIGURE_DPI = 90
-#: Mean wing speed of the drag identification flights (Kajak et al. 2019 §3.5) [m/s].
-WING_SPEED_ID = 1.7
 
 #: (scenario, variant) -> key of the paper's row in flapping_sil/analysis/published_table3.yaml.
 PUBLISHED = {
@@ -100,12 +101,11 @@ FLIP_COLUMNS = (("t_recapture_s", "recapture at [s]", 2), ("gyro_pitch_recapture
 
 
 def scenario_paths(names: Sequence[str] | None) -> list[Path]:
-    """Scenario files by name (stem in config/scenarios) or path; default all, paper order."""
+    """Scenario files by name (stem in config/scenarios) or path; default the paper's, in its
+    order (hover_hold is the claims' own: no step to align or score a controller on)."""
     folder = config_dir() / "scenarios"
     if not names:
-        found = {p.stem: p for p in folder.glob("*.yaml")}
-        ordered = [found.pop(n) for n in SCENARIO_ORDER if n in found]
-        return ordered + [found[k] for k in sorted(found)]
+        return [folder / f"{n}.yaml" for n in SCENARIO_ORDER]
     paths = []
     for name in names:
         path = Path(name)
@@ -145,12 +145,17 @@ def reproduce(out_bags: Path, report: Path, repeats: int | None = None, scenario
                                      for c in OPEN_LOOP_C_CORR]
                    for r in done if c_corr and not all(v.closed_loop for v in r.variants)}
     check = _compare_reference(done, out_bags, out)
+    claims_lines: list[str] = []
+    if scenarios is None:    # the claims need every scenario
+        claims_lines, claims_summary = claims_sections(figures, os.path.relpath(figures, report.parent), repeats)
     wall = time.perf_counter() - wall0
     total_bytes = sum(f.stat().st_size for f in out_bags.rglob("*") if f.is_file())
     summary = _summary(done, sweep, bag_rows, check, wall, total_bytes)
+    if claims_lines:
+        summary["claims"] = claims_summary
     report.parent.mkdir(parents=True, exist_ok=True)
     report.write_text(_report(done, sweep, open_loop_c, bag_rows, check, wall, total_bytes, report, figures,
-                              out_bags))
+                              out_bags, claims_lines))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps(summary, indent=1, default=_json_default) + "\n")
@@ -368,7 +373,7 @@ def _discussion(result: ScenarioResult) -> list[str]:
                          f"the hold at {_m(lo, 'theta_end_deg'):.1f}° vs {_m(hi, 'theta_end_deg'):.1f}°. Without an "
                          "integrator the servo dihedral a steady flight needs comes from the pitch error, "
                          "γ_servo = K_P (θ_sp − θ), so the same dihedral costs a pitch error ∝ 1/K_P (see the c_corr "
-                         "sweep for why that error is an excess here).")
+                         "sweep for what sets its sign).")
         if name == "gains_kd_30" and {"kd_nominal", "kd_even_lower"} <= set(vs):
             a, b = vs["kd_nominal"], vs["kd_even_lower"]
             lines.append(f"- Lowering K_D adds θ swings during the hold ({_m(a, 'swings'):.0f} → "
@@ -387,17 +392,19 @@ def _discussion(result: ScenarioResult) -> list[str]:
                          "starts the step from there; which term makes it pitch further is not analysed here.")
         if name == "fast_forward_70" and {"kd_nominal", "kd_2p5x"} <= set(vs):
             a, b = vs["kd_nominal"], vs["kd_2p5x"]
-            ratio = max(_m(a, 'u_end'), _m(b, 'u_end')) / WING_SPEED_ID
+            u_wing = result.runs[b.run_indices[0]].plant.record.wing_speed(22.0)
+            ratio = max(_m(a, 'u_end'), _m(b, 'u_end')) / u_wing
+            w_ratio = max(float(np.max(np.abs(result.results["w"][i]))) for i in a.run_indices + b.run_indices) / u_wing
             lines.append(f"- With 2.5× K_D the peak is {_order_word(_m(b, 'theta_peak_deg'), _m(a, 'theta_peak_deg'), 'higher', 'lower')} "
                          f"({_m(b, 'theta_peak_deg'):.1f}° vs {_m(a, 'theta_peak_deg'):.1f}°), the speed at the end of the "
                          f"hold {_order_word(_m(b, 'u_end'), _m(a, 'u_end'), 'higher', 'lower', 0.05)} ({_m(b, 'u_end'):.2f} vs "
                          f"{_m(a, 'u_end'):.2f} m/s), the command saturated {_m(b, 'saturated_pct'):.0f} % vs "
                          f"{_m(a, 'saturated_pct'):.0f} % of the hold and θ reverses {_m(b, 'swings'):.0f} vs "
-                         f"{_m(a, 'swings'):.0f} times. Neither run holds 70°: both are "
-                         f"{_still(a) if _m(a, 'end_rate_deg_s') >= _m(b, 'end_rate_deg_s') else _still(b)} at the end. "
-                         f"u/U reaches {ratio:.1f} (U ≈ {WING_SPEED_ID} m/s, the mean wing speed of the identification "
-                         "flights, §3.5); the linear drag model was checked up to u/U ≈ 2"
-                         + (", so these speeds are beyond it." if ratio > 2 else "."))
+                         f"{_m(a, 'swings'):.0f} times. At the end of the hold θ is {_m(a, 'theta_end_deg'):.1f}° with the "
+                         f"nominal K_D, {_still(a)}, and {_m(b, 'theta_end_deg'):.1f}° with 2.5× K_D, {_still(b)}. "
+                         f"u/U reaches {ratio:.1f} and w/U {w_ratio:.1f} (U = Φ f R = {u_wing:.2f} m/s at 22 Hz, §3.1); "
+                         "the linear drag model was checked up to u/U ≈ 2"
+                         + (", so these speeds are beyond it (see *Drag beyond the linear model*)." if max(ratio, w_ratio) > 2 else "."))
         return lines
     v = result.variants[0]
     if name == "open_loop_flip":
@@ -405,12 +412,14 @@ def _discussion(result: ScenarioResult) -> list[str]:
                 f"(θ = {_m(v, 'theta_recapture_deg'):.0f}°), {_m(v, 't_recapture_s'):.2f} s after the first command; "
                 f"the attitude loop then brings θ to {_m(v, 'theta_final_deg'):.0f}° at the end "
                 f"(set point 360°, largest θ {_m(v, 'theta_max_deg'):.0f}°; an error of "
-                f"{_m(v, 'theta_error_final_deg'):+.0f}°, the same sign as the closed-loop steps' excess pitch, see "
-                f"the c_corr sweep), and the robot ends {abs(_m(v, 'z_final_m')):.1f} m "
+                f"{_m(v, 'theta_error_final_deg'):+.0f}°; the open-loop set keeps Table 2's c_corr = "
+                f"{result.runs[v.run_indices[0]].plant.record.dihedral_correction:g} s/m, see the c_corr sweep), and the robot ends {abs(_m(v, 'z_final_m')):.1f} m "
                 f"{'below' if _m(v, 'z_final_m') < 0 else 'above'} its start."]
     spread = max(v.metrics["theta_final_deg"].std, v.metrics["theta_max_deg"].std)
     tumbles = _m(v, "theta_max_deg") > 90 or _m(v, "theta_min_deg") < -90
-    return [f"- With the commands held open loop the robot {'tumbles' if tumbles else 'stays within ±90° of level'}: "
+    held = bool(np.any(result.results["mode"][v.run_indices[0]] == MODE_OPEN_LOOP))
+    how = "With the commands held open loop" if held else "With the attitude loop holding θ_sp = 0"
+    return [f"- {how} the robot {'tumbles' if tumbles else 'stays within ±90° of level'}: "
             f"θ reaches {_m(v, 'theta_max_deg'):.0f}° / {_m(v, 'theta_min_deg'):.0f}° (max / min), u up to "
             f"{_m(v, 'u_max'):.1f} m/s, final Δz {_m(v, 'z_final_m'):.1f} m; the repeats spread by "
             f"{spread:.0f}° (std of the final or largest θ)"
@@ -478,21 +487,22 @@ def _sweep_section(points: Sequence[SweepPoint], figures_rel: str) -> list[str]:
             f"c_corr = {p.c_corr:+g} reverses θ {p.variant.metrics['swings'].mean:.0f} times during the hold"
             + (f" (least damped mode at its equilibrium ζ = {p.equilibrium.least_damping:.2f})" if p.equilibrium else "")
             for p in osc) + "; the others reverse ≤ 3 times.")
-    if 0.175 in by_c and 0.0 in by_c:
-        a, b = by_c[0.175].variant.metrics, by_c[0.0].variant.metrics
+    shipped = load_params(config_dir() / "nimble" / "closed_loop.yaml").dihedral_correction
+    if {0.175, 0.0, shipped} <= set(by_c):
+        a, b, c = (by_c[k].variant.metrics for k in (0.175, 0.0, shipped))
         lines.append(f"- What this means for the reproduction: with Table 2's c_corr = +0.175 s/m read with our signs the "
-                     f"nominal step reaches {a['theta_peak_deg'].mean:.1f}° and {a['u_end'].mean:.2f} m/s; with c_corr = 0 "
-                     f"it ends near {b['theta_end_deg'].mean:.1f}° at {b['u_end'].mean:.2f} m/s. Which one the flights "
-                     "support can only be decided with the published flight data (`flapping-sil compare`, "
-                     "docs/comparison.md); until then every closed-loop number above is reported for "
-                     "c_corr = +0.175 s/m (the shipped parameter file), as the paper's value with our reading of "
-                     "its sign, not as a validated one.")
+                     f"nominal step reaches {a['theta_peak_deg'].mean:.1f}° and ends at {a['theta_end_deg'].mean:.1f}°, "
+                     f"{a['u_end'].mean:.2f} m/s; with c_corr = 0 it ends near {b['theta_end_deg'].mean:.1f}° at "
+                     f"{b['u_end'].mean:.2f} m/s; with the shipped c_corr = {shipped:+g} s/m, identified against the "
+                     f"paper's claims (*Calibrating c_corr*), it ends at {c['theta_end_deg'].mean:.1f}° for the 30° set "
+                     "point. The published flight data would test that identification directly (`flapping-sil compare`, "
+                     "docs/comparison.md).")
     return lines
 
 
 def _report(done: Sequence[ScenarioResult], sweep: Sequence[SweepPoint],
             open_loop_c: Mapping[str, Sequence[tuple[float, VariantResult]]], bag_rows, check, wall: float,
-            total_bytes: int, report: Path, figures: Path, out_bags: Path) -> str:
+            total_bytes: int, report: Path, figures: Path, out_bags: Path, claims_lines: Sequence[str] = ()) -> str:
     rel = os.path.relpath(figures, report.parent)
     bags_rel = os.path.relpath(out_bags, report.parent)
     n_runs = sum(len(r.runs) for r in done)
@@ -519,13 +529,16 @@ def _report(done: Sequence[ScenarioResult], sweep: Sequence[SweepPoint],
          f"{rep0.initial_speed_std} m/s, pilot timing σ = {rep0.setpoint_delay_std_s} s, plus the IMU and "
          "motion-capture noise of each run's seed). It is far smaller than a real flight's (no gusts, no battery "
          "sag, no pilot). " + _spread_sentence(done),
-         "- Our choices where the paper gives no number: hold durations (1 s hover, 2 s at the set point, "
-         "then back to 0°), the lower/higher gains (0.5×/1.5× K_P, 0.6×/0.3× K_D), the open-loop command "
+         "- Our choices where the paper gives no number: hold durations (1 s hover — 3 s before the "
+         "configurations' step —, 2 s at the set point — 12 s at 70° —, then back to 0°), the lower/higher gains (0.5×/1.5× K_P, 0.6×/0.3× K_D), the open-loop command "
          "amplitudes and timing. The autopilot flies on the motion-capture attitude and the gyro rate, at 512 Hz, "
          "with the integer command filter (config/autopilot/paparazzi_nimble.yaml).",
-         "- All closed-loop results use Table 2's c_corr = +0.175 s/m **with our sign reading** of Eq. 17 "
-         "(u forward, γ > 0 wings back)" + ("; see the c_corr sweep below for why that matters more than "
-                                             "anything else here." if sweep else "."), "",
+         f"- All closed-loop results use the shipped parameter set: Table 2's CL column with c_corr = "
+         f"{done[0].runs[0].plant.record.dihedral_correction:g} s/m, identified against the paper's claims "
+         "(u forward, γ > 0 wings back; Table 2 prints 0.175)" + (", see *Calibrating c_corr*; the c_corr sweep "
+                                                               "below shows why it matters more than anything "
+                                                               "else here." if sweep else "."), "",
+         *claims_lines,
          "## Summary", "",
          "| scenario | variant | peak θ [°] | θ end of hold [°] | u end [m/s] | overshoot [%] |", "|---|---|---|---|---|---|"]
     for r in done:

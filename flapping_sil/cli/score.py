@@ -89,13 +89,16 @@ def _reference(path: Path) -> Reference:
     if not scenario_file.is_file():
         raise ScoreError(f"{path}: its scenario {custom['scenario']!r} is not in {scenario_file.parent}")
     try:
-        modes = {int(msg.mode) for _, msg in iter_decoded(path, [TOPIC_SETPOINT])}
+        setpoints = [(int(msg.mode), msg.pitch) for _, msg in iter_decoded(path, [TOPIC_SETPOINT])]
     except BagError as exc:
         raise ScoreError(str(exc)) from None
-    if not modes:
+    if not setpoints:
         raise ScoreError(f"{path}: no {TOPIC_SETPOINT} messages: cannot tell the scenario's loop type")
+    # scored as Table 3 scores a flight: closed loop throughout, aligned on a pitch step
+    # (the §3.6 climb holds θ_sp = 0 in closed loop: no step to align on)
+    step = len({pitch for _, pitch in setpoints}) > 1
     return Reference(path, str(custom["scenario"]), str(custom["variant"]), int(custom["graph_run"]),
-                     scenario_file, modes == {MODE_CLOSED_LOOP})
+                     scenario_file, step and {mode for mode, _ in setpoints} == {MODE_CLOSED_LOOP})
 
 
 def score(references: Sequence[Reference], out: Path, controller: str | None = None, name: str | None = None,

@@ -18,7 +18,7 @@ Drag D(b, v) (``drag_model``): ``linear`` is the paper's D = −b f v (Eq. 5-6, 
 for |v| ≲ 2 U with U = Φ f R the wing speed); ``quasi_steady`` keeps it for |v| ≤ U and
 continues it beyond with §3.1's cycle average −b̂ (U² + v²) sgn v, b̂ = b / (2 Φ R),
 equal in value and slope at |v| = U (derivation and the stroke-normal assumption:
-docs/model.md §8).
+docs/model.md §11).
 
 Because γ contains c_corr·u, dl_d/dt contains c_corr·du/dt; Eq. 12 is therefore solved
 for du/dt exactly (one linear equation with linear drag; Newton's method on the

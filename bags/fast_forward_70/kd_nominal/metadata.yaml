@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 3992187500
+    nanoseconds: 14992187500
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 2048
+  message_count: 7680
   topics_with_message_count:
   - topic_metadata:
       name: /ground_truth
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-    message_count: 512
+    message_count: 1920
   - topic_metadata:
       name: /pilot/setpoint
       type: flapping_sil/msg/PilotSetpoint
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_c23e6206960fcb23061cd5327d5aebc3d18128dd7c5ba422cd4335d6fbd3067d
-    message_count: 512
+    message_count: 1920
   - topic_metadata:
       name: /autopilot/status
       type: flapping_sil/msg/AutopilotStatus
@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_73e3b36f079221451b200a743b61cbcdf039827c175d42e12c34a079d1c8a13b
-    message_count: 512
+    message_count: 1920
   - topic_metadata:
       name: /actuator_state
       type: sensor_msgs/msg/JointState
@@ -94,7 +94,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 512
+    message_count: 1920
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -104,8 +104,8 @@ rosbag2_bagfile_information:
     starting_time:
       nanoseconds_since_epoch: 0
     duration:
-      nanoseconds: 3992187500
-    message_count: 2048
+      nanoseconds: 14992187500
+    message_count: 7680
   custom_data:
     scenario: fast_forward_70
     variant: kd_nominal
@@ -115,10 +115,11 @@ rosbag2_bagfile_information:
     attitude_source: mocap
     plant: delfly_nimble
     plant_parameters: '{"cop_above_com": 0.0271, "cop_forward_of_com": 0.0, "dihedral_correction":
-      0.175, "dihedral_limit_deg": 18.0, "dihedral_omega_n": 40.0, "dihedral_zeta":
-      0.634, "drag_bx": 0.00421, "drag_bz": 0.000916, "flapping_tau": 0.0796, "freq_max_hz":
-      22.0, "freq_min_hz": 0.0, "gravity": 9.81, "hinge_to_cop": 0.081, "inertia_yy":
-      0.000126, "mass": 0.0294, "thrust_c1": 0.0114, "thrust_c2": -0.0449}'
+      0.094, "dihedral_limit_deg": 18.0, "dihedral_omega_n": 40.0, "dihedral_zeta":
+      0.634, "drag_bx": 0.00421, "drag_bz": 0.000916, "drag_model": "linear", "flap_amplitude_deg":
+      40.0, "flapping_tau": 0.0796, "freq_max_hz": 22.0, "freq_min_hz": 0.0, "gravity":
+      9.81, "hinge_to_cop": 0.081, "inertia_yy": 0.000126, "mass": 0.0294, "thrust_c1":
+      0.0114, "thrust_c2": -0.0449, "wing_length": 0.14}'
     autopilot_parameters: '{"attitude_source": "mocap", "command_filter": {"cutoff_hz":
       15.0, "enabled": true, "sample_rate_hz": 512.0, "variant": "integer"}, "control_rate_hz":
       512.0, "estimator": {"gravity_heuristic_factor": 0, "low_pass_rates": true,

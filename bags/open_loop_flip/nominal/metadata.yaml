@@ -116,9 +116,10 @@ rosbag2_bagfile_information:
     plant: delfly_nimble
     plant_parameters: '{"cop_above_com": 0.011, "cop_forward_of_com": 0.0, "dihedral_correction":
       0.175, "dihedral_limit_deg": 18.0, "dihedral_omega_n": 40.0, "dihedral_zeta":
-      0.634, "drag_bx": 0.00421, "drag_bz": 0.000916, "flapping_tau": 0.0796, "freq_max_hz":
-      22.0, "freq_min_hz": 0.0, "gravity": 9.81, "hinge_to_cop": 0.081, "inertia_yy":
-      0.0001, "mass": 0.0294, "thrust_c1": 0.0114, "thrust_c2": -0.0449}'
+      0.634, "drag_bx": 0.00421, "drag_bz": 0.000916, "drag_model": "linear", "flap_amplitude_deg":
+      40.0, "flapping_tau": 0.0796, "freq_max_hz": 22.0, "freq_min_hz": 0.0, "gravity":
+      9.81, "hinge_to_cop": 0.081, "inertia_yy": 0.0001, "mass": 0.0294, "thrust_c1":
+      0.0114, "thrust_c2": -0.0449, "wing_length": 0.14}'
     autopilot_parameters: '{"attitude_source": "mocap", "command_filter": {"cutoff_hz":
       15.0, "enabled": true, "sample_rate_hz": 512.0, "variant": "integer"}, "control_rate_hz":
       512.0, "estimator": {"gravity_heuristic_factor": 0, "low_pass_rates": true,
