@@ -1,6 +1,12 @@
 """The SIL graph's topic names and history depth: the one definition the nodes, the
 recorder and the offline bag writers (batch export, published-data converter) share.
-No rclpy here, so the numerics side can name topics too."""
+No rclpy here, so the numerics side can name topics too.
+
+The names below are as they resolve for a robot in the root namespace, which is what
+offline bags hold. The nodes use the robot topics relative (:func:`relative`), so
+``-r __ns:=/nimble1`` moves them to ``/nimble1/imu`` … and several robots share a domain;
+``/clock`` and ``/diagnostics`` stay global, as ROS expects (a namespaced lockstep run
+remaps its ``/clock`` into its namespace: docs/architecture.md)."""
 
 TOPIC_CLOCK = "/clock"
 TOPIC_IMU = "/imu"
@@ -12,6 +18,22 @@ TOPIC_SETPOINT = "/pilot/setpoint"
 TOPIC_COMMAND = "/autopilot/actuator_cmd"
 TOPIC_STATUS = "/autopilot/status"
 TOPIC_DIAGNOSTICS = "/diagnostics"
+
+#: Topics each robot has under its own namespace.
+ROBOT_TOPICS = (TOPIC_IMU, TOPIC_GROUND_TRUTH, TOPIC_ACTUATOR_STATE, TOPIC_MOCAP, TOPIC_MOCAP_TICK,
+                TOPIC_SETPOINT, TOPIC_COMMAND, TOPIC_STATUS)
+
+
+def relative(topic: str) -> str:
+    """The name a node uses for ``topic``: relative for a robot topic, as is for a global one."""
+    return topic.lstrip("/") if topic in ROBOT_TOPICS else topic
+
+
+def in_namespace(topic: str, namespace: str) -> str:
+    """Where ``topic`` of a robot in ``namespace`` resolves (global topics do not move)."""
+    if topic not in ROBOT_TOPICS:
+        return topic
+    return f"/{namespace.strip('/')}{topic}" if namespace.strip("/") else topic
 
 #: History depth of the lockstep topics and /clock: a reliable keep-last writer drops its
 #: oldest sample when a slow reader (the recorder, on a busy machine) has not acknowledged

@@ -148,6 +148,7 @@ def test_topic_names_types_and_qos_match_the_node_graph():
     pytest.importorskip("rclpy")
     from rclpy.qos import DurabilityPolicy
 
+    from flapping_sil import topics
     from flapping_sil.bags import export
     from flapping_sil.nodes import common
     from flapping_sil.nodes.logger_node import TOPICS
@@ -155,7 +156,8 @@ def test_topic_names_types_and_qos_match_the_node_graph():
     for topic, type_name in TOPIC_TYPES.items():
         assert TOPICS[topic][1] == type_name
     for name in ("CLOCK", "IMU", "GROUND_TRUTH", "ACTUATOR_STATE", "SETPOINT", "COMMAND", "STATUS"):
-        assert getattr(export, f"TOPIC_{name}") == getattr(common, f"TOPIC_{name}")
+        # the names a graph in the root namespace records (the nodes use them relative)
+        assert getattr(export, f"TOPIC_{name}") == topics.in_namespace("/" + getattr(common, f"TOPIC_{name}").lstrip("/"), "/")
     assert export._LOCKSTEP_QOS["depth"] == common.LOCKSTEP_QOS.depth
     assert (export._LOCKSTEP_QOS["durability"] == "transient_local") == \
         (common.LOCKSTEP_QOS.durability == DurabilityPolicy.TRANSIENT_LOCAL)

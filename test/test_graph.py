@@ -16,6 +16,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from nav_msgs.msg import Odometry  # noqa: E402
 
+from flapping_sil import topics  # noqa: E402
 from flapping_sil.cli.graph import run_graph  # noqa: E402
 from flapping_sil.engine.batch import simulate  # noqa: E402
 from flapping_sil.engine.scenario import build_runs, load_scenario  # noqa: E402
@@ -43,8 +44,8 @@ class Recorder:
         self.node = rclpy.create_node("graph_test_recorder")
         self.truth: dict[int, tuple[float, float, float]] = {}
         self.commands: dict[int, float] = {}
-        self.node.create_subscription(Odometry, common.TOPIC_GROUND_TRUTH, self.on_truth, common.LOCKSTEP_QOS)
-        self.node.create_subscription(ActuatorCommand, common.TOPIC_COMMAND, self.on_cmd, common.LOCKSTEP_QOS)
+        self.node.create_subscription(Odometry, topics.TOPIC_GROUND_TRUTH, self.on_truth, common.LOCKSTEP_QOS)
+        self.node.create_subscription(ActuatorCommand, topics.TOPIC_COMMAND, self.on_cmd, common.LOCKSTEP_QOS)
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self.spin, daemon=True)
         self.thread.start()
@@ -111,13 +112,13 @@ def test_node_graph_matches_the_batch_engine(tmp_path, recorder):
         assert reader.get_header().profile == "ros2"
         for schema, channel, message in reader.iter_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
-            if channel.topic == common.TOPIC_COMMAND:
+            if channel.topic == topics.TOPIC_COMMAND:
                 cmd_msg = deserialize_message(message.data, ActuatorCommand)
                 recorded_cmd[cmd_msg.tick] = cmd_msg.dihedral
     for topic, (_, _, per_tick) in TOPICS.items():
         if per_tick:
             assert counts.get(topic) == n, (topic, counts.get(topic))
-    assert counts[common.TOPIC_MOCAP] > 0.9 * n / 512 * 200 * 0.98
+    assert counts[topics.TOPIC_MOCAP] > 0.9 * n / 512 * 200 * 0.98
     assert recorded_cmd == recorder.commands
 
     # topic rates from the recording's stamps (sim time): IMU at 512 Hz, mocap at 200 Hz
@@ -128,8 +129,8 @@ def test_node_graph_matches_the_batch_engine(tmp_path, recorder):
         return np.array(sorted(common.seconds(deserialize_message(d, cls).header.stamp)
                                for _, d in read_topic(bag, topic)))
 
-    assert np.allclose(np.diff(stamps(common.TOPIC_IMU, Imu)), 1 / 512, atol=1e-9)
-    mocap_dt = np.diff(stamps(common.TOPIC_MOCAP, Odometry))
+    assert np.allclose(np.diff(stamps(topics.TOPIC_IMU, Imu)), 1 / 512, atol=1e-9)
+    mocap_dt = np.diff(stamps(topics.TOPIC_MOCAP, Odometry))
     assert np.median(mocap_dt) == pytest.approx(1 / 200, abs=1e-9)
 
 
@@ -265,13 +266,13 @@ def test_plant_rejects_non_finite_commands_and_reports_them(tmp_path):
     node = rclpy.create_node("fake_controller")
     diagnostics, imu_ticks = [], []
     try:
-        pub = node.create_publisher(ActuatorCommand, common.TOPIC_COMMAND, common.LOCKSTEP_QOS)
+        pub = node.create_publisher(ActuatorCommand, topics.TOPIC_COMMAND, common.LOCKSTEP_QOS)
         for _ in range(2):
-            node.create_subscription(Imu, common.TOPIC_IMU,
+            node.create_subscription(Imu, topics.TOPIC_IMU,
                                      lambda m: imu_ticks.append(common.tick_of_stamp(m.header.stamp, 1 / 512)),
                                      common.LOCKSTEP_QOS)
-        node.create_subscription(Odometry, common.TOPIC_GROUND_TRUTH, lambda m: None, common.LOCKSTEP_QOS)
-        node.create_subscription(DiagnosticArray, common.TOPIC_DIAGNOSTICS, diagnostics.append, 10)
+        node.create_subscription(Odometry, topics.TOPIC_GROUND_TRUTH, lambda m: None, common.LOCKSTEP_QOS)
+        node.create_subscription(DiagnosticArray, topics.TOPIC_DIAGNOSTICS, diagnostics.append, 10)
         sent = -1
         deadline = time.monotonic() + 90
         while proc.poll() is None and time.monotonic() < deadline:
@@ -308,7 +309,7 @@ def test_swapped_controller_flies_the_same_contract(tmp_path):
         log.getvalue()
     n = load_scenario(path).n_ticks
     commands = {}
-    for _, data in read_topic(bag, common.TOPIC_COMMAND):
+    for _, data in read_topic(bag, topics.TOPIC_COMMAND):
         msg = deserialize_message(data, ActuatorCommand)
         commands[msg.tick] = msg.dihedral
     assert sorted(commands) == list(range(n))
@@ -327,10 +328,10 @@ def test_realtime_watchdog_ends_the_run_when_the_controller_goes_silent(tmp_path
     rclpy.init()
     node = rclpy.create_node("silent_controller")
     try:
-        pub = node.create_publisher(ActuatorCommand, common.TOPIC_COMMAND, common.LOCKSTEP_QOS)
+        pub = node.create_publisher(ActuatorCommand, topics.TOPIC_COMMAND, common.LOCKSTEP_QOS)
         for _ in range(2):
-            node.create_subscription(Imu, common.TOPIC_IMU, lambda m: None, common.LOCKSTEP_QOS)
-        node.create_subscription(Odometry, common.TOPIC_GROUND_TRUTH, lambda m: None, common.LOCKSTEP_QOS)
+            node.create_subscription(Imu, topics.TOPIC_IMU, lambda m: None, common.LOCKSTEP_QOS)
+        node.create_subscription(Odometry, topics.TOPIC_GROUND_TRUTH, lambda m: None, common.LOCKSTEP_QOS)
         answered = 0
         deadline = time.monotonic() + 90
         while proc.poll() is None and time.monotonic() < deadline:
@@ -384,3 +385,44 @@ def test_bad_params_file_fails_clearly(tmp_path, text, expect):
     assert run_graph(short_scenario(tmp_path), 0, params_file=params, log=log, grace_s=2.0) != 0
     out = log.getvalue()
     assert expect in out and "Traceback" not in out, out[-2000:]
+
+
+def test_two_namespaced_runs_share_a_domain_without_crosstalk(tmp_path):
+    """Two graphs at once in one domain, /nimble1 and /nimble2, each recording: both complete,
+    each bag holds its own namespace's topics (and /diagnostics, which is global), and each
+    flight is the batch engine's run — nothing of the other graph got in."""
+    from flapping_sil.bags.reader import iter_decoded, read_metadata
+
+    path = short_scenario(tmp_path, duration=1.0)
+    jobs = {ns: {"run": i, "bag": tmp_path / f"bag{i}", "log": io.StringIO()}
+            for i, ns in enumerate(("/nimble1", "/nimble2"))}
+    threads = [threading.Thread(target=lambda ns=ns, j=j: j.update(code=run_graph(
+        path, j["run"], bag=j["bag"], log=j["log"], namespace=ns))) for ns, j in jobs.items()]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=600)
+    scenario = load_scenario(path)
+    runs = build_runs(scenario)
+    n = scenario.n_ticks
+    for ns, job in jobs.items():
+        assert job.get("code") == 0, job["log"].getvalue()[-3000:]
+        names = {t["topic_metadata"]["name"] for t in read_metadata(job["bag"])["topics_with_message_count"]}
+        assert names == {topics.in_namespace(t, ns) for t in topics.ROBOT_TOPICS} | {f"{ns}/clock", "/diagnostics"}
+        truth = {common.tick_of_stamp(m.header.stamp, 1 / 512): quaternion_to_pitch(
+                 m.pose.pose.orientation.w, 0.0, m.pose.pose.orientation.y, 0.0)
+                 for _, m in iter_decoded(job["bag"], [f"{ns}/ground_truth"])}
+        assert sorted(truth) == list(range(n))
+        batch = simulate([runs[job["run"]]], n, scenario.settings(), progress=False)
+        assert np.max(np.abs(np.array([truth[k] for k in range(n)]) - batch["theta"][0])) < 1e-9
+
+
+def test_a_bad_namespace_is_refused_before_anything_starts():
+    from flapping_sil.cli.graph import NamespaceError, namespace_args, normalise_namespace
+
+    assert normalise_namespace("nimble1") == "/nimble1" and normalise_namespace("/") == "/"
+    assert namespace_args("/lab/nimble2") == ["-r", "__ns:=/lab/nimble2", "-r", "/clock:=/lab/nimble2/clock"]
+    assert namespace_args("") == []
+    for bad in ("/1robot", "/a b", "/a//b", "/a-b"):
+        with pytest.raises(NamespaceError, match="not valid"):
+            normalise_namespace(bad)

@@ -23,6 +23,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import String  # noqa: E402
 
 from flapping_sil.bags.reader import iter_decoded, iter_raw, read_metadata  # noqa: E402
+from flapping_sil import topics as sil_topics  # noqa: E402
 from flapping_sil.cli.graph import run_graph  # noqa: E402
 from flapping_sil.config import ConfigError  # noqa: E402
 from flapping_sil.engine.scenario import load_scenario  # noqa: E402
@@ -86,7 +87,7 @@ class Side:
 
 def diagnostics_listener(side: Side) -> list:
     got: list = []
-    side.node.create_subscription(DiagnosticArray, common.TOPIC_DIAGNOSTICS, got.append, common.DIAGNOSTICS_QOS)
+    side.node.create_subscription(DiagnosticArray, sil_topics.TOPIC_DIAGNOSTICS, got.append, common.DIAGNOSTICS_QOS)
     return got
 
 
@@ -105,6 +106,16 @@ def test_explicit_topics_regex_and_exclude_combine():
     assert sel.wants("/imu") and sel.wants("/cam/image")       # a relative name is made absolute
     assert sel.wants("/mocap/odometry") and not sel.wants("/mocap/tick")
     assert not sel.wants("/clock") and not sel.wants("/ground_truth")
+
+
+def test_a_namespaced_logger_selects_its_namespaces_topics():
+    resolve = {"imu": "/nimble1/imu", "/clock": "/nimble1/clock"}.get
+    sil = frozenset({"/nimble1/imu", "/nimble1/clock", "/diagnostics"})
+    default = TopicSelection.parse(None, "", "", "logger", sil, resolve)
+    assert default.wants("/nimble1/imu") and default.wants("/diagnostics")
+    assert not default.wants("/imu") and not default.wants("/nimble2/imu")
+    chosen = TopicSelection.parse(["imu", "/clock"], "", "", "logger", sil, resolve)
+    assert chosen.topics == ("/nimble1/imu", "/nimble1/clock")     # relative names resolve in the namespace
 
 
 @pytest.mark.parametrize("topics, regex, exclude, key", [
@@ -172,11 +183,11 @@ def test_flight_loses_no_message_on_any_topic(flight):
             assert counts[topic] == flight.n_ticks, (topic, counts[topic])
     # ... as many mocap samples as the mocap's own running total says it sent (the bag is
     # in receive order: a writer that matched the recorder late delivers its history late)
-    ticks = sorted((int(m.data[0]), int(m.data[1])) for _, m in iter_decoded(flight.bag, [common.TOPIC_MOCAP_TICK]))
+    ticks = sorted((int(m.data[0]), int(m.data[1])) for _, m in iter_decoded(flight.bag, [sil_topics.TOPIC_MOCAP_TICK]))
     assert [k for k, _ in ticks] == list(range(flight.n_ticks))
-    assert counts[common.TOPIC_MOCAP] == ticks[-1][1] > 0
+    assert counts[sil_topics.TOPIC_MOCAP] == ticks[-1][1] > 0
     # ... and the plant's one report (no rejected commands, no watchdog)
-    diagnostics = [s for _, m in iter_decoded(flight.bag, [common.TOPIC_DIAGNOSTICS]) for s in m.status]
+    diagnostics = [s for _, m in iter_decoded(flight.bag, [sil_topics.TOPIC_DIAGNOSTICS]) for s in m.status]
     assert [(s.name, s.message) for s in diagnostics] == [("plant", "run complete")]
     assert "0 commands rejected" in flight.log
     assert re.search(r"real-time factor [0-9.]+", flight.log)      # lockstep: as fast as the graph goes
@@ -195,7 +206,7 @@ def test_discovered_topics_are_recorded_with_the_offered_qos(flight):
     assert best_effort["message_count"] > 0
     assert [p["reliability"] for p in best_effort["topic_metadata"]["offered_qos_profiles"]] == ["best_effort"]
     # the SIL's topics keep the QoS their publishers offer
-    imu = topics[common.TOPIC_IMU]["topic_metadata"]["offered_qos_profiles"]
+    imu = topics[sil_topics.TOPIC_IMU]["topic_metadata"]["offered_qos_profiles"]
     assert [p["durability"] for p in imu] == ["transient_local"]
 
 
@@ -203,7 +214,7 @@ def test_flight_bag_reads_with_rosbags(flight):
     messages = rosbags_read(flight.bag)
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in flight.meta["topics_with_message_count"]}
     assert {t: len(m) for t, m in messages.items()} == counts
-    commands = messages[common.TOPIC_COMMAND]               # receive order: key by tick
+    commands = messages[sil_topics.TOPIC_COMMAND]               # receive order: key by tick
     assert sorted(c.tick for c in commands) == list(range(flight.n_ticks))
     assert [m.data for m in messages["/test/reliable"]] == [f"r{i}" for i in range(EXTRA_N)]
 
@@ -216,11 +227,11 @@ def test_flight_bag_replays_flies_as_set_points_and_its_log_time_never_goes_back
 
     topics = {t["topic_metadata"]["name"]: t["topic_metadata"] for t in flight.meta["topics_with_message_count"]}
     # stored as rosbag2 stores a discovered publisher: discovery does not announce history
-    assert {p["history"] for p in topics[common.TOPIC_IMU]["offered_qos_profiles"]} == {"unknown"}
+    assert {p["history"] for p in topics[sil_topics.TOPIC_IMU]["offered_qos_profiles"]} == {"unknown"}
     plan = plan_replay(flight.bag)
     assert main(["replay", str(flight.bag), "--rate", "20"]) == 0          # today's main: exit 2
     assert f"replay done: {plan.message_count} messages" in capfd.readouterr().err
-    setpoints = load_bag_setpoints(flight.bag, common.TOPIC_SETPOINT)
+    setpoints = load_bag_setpoints(flight.bag, sil_topics.TOPIC_SETPOINT)
     assert len(setpoints.stamps_ns) == flight.n_ticks
     for name in flight.meta["relative_file_paths"]:
         assert_log_time_monotonic(flight.bag / name)
@@ -333,9 +344,9 @@ def test_a_recorder_that_starts_late_is_waited_for(tmp_path):
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in read_metadata(bag)["topics_with_message_count"]}
     assert all(counts[topic] == n_ticks for topic, (_, _, per_tick) in TOPICS.items() if per_tick), counts
     # every writer waited for the logger in its own view of the graph: each topic in tick order
-    ticks = {common.TOPIC_COMMAND: [m.tick for _, m in iter_decoded(bag, [common.TOPIC_COMMAND])],
-             common.TOPIC_SETPOINT: [m.tick for _, m in iter_decoded(bag, [common.TOPIC_SETPOINT])],
-             common.TOPIC_MOCAP_TICK: [int(m.data[0]) for _, m in iter_decoded(bag, [common.TOPIC_MOCAP_TICK])]}
+    ticks = {sil_topics.TOPIC_COMMAND: [m.tick for _, m in iter_decoded(bag, [sil_topics.TOPIC_COMMAND])],
+             sil_topics.TOPIC_SETPOINT: [m.tick for _, m in iter_decoded(bag, [sil_topics.TOPIC_SETPOINT])],
+             sil_topics.TOPIC_MOCAP_TICK: [int(m.data[0]) for _, m in iter_decoded(bag, [sil_topics.TOPIC_MOCAP_TICK])]}
     assert all(t == list(range(n_ticks)) for t in ticks.values()), {k: t[:5] for k, t in ticks.items()}
 
 
@@ -415,7 +426,7 @@ def test_unmatchable_publisher_is_reported_not_silently_missed(tmp_path):
         qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
         deadline = time.monotonic() + 60
         while not any(s.name == "logger" for d in diagnostics for s in d.status) and time.monotonic() < deadline:
-            pub = side.node.create_publisher(Imu, common.TOPIC_IMU, qos)
+            pub = side.node.create_publisher(Imu, sil_topics.TOPIC_IMU, qos)
             time.sleep(0.5)
             side.node.destroy_publisher(pub)
         proc.send_signal(signal.SIGINT)

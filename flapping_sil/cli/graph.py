@@ -5,11 +5,16 @@ one process per node, each given the same scenario and run; logs are prefixed wi
 node's name; the run ends when the plant does (its last tick, or its watchdog); then
 any node still running gets SIGINT, and SIGTERM/SIGKILL if it does not stop in time.
 The exit status is non-zero if any node failed.
+
+With ``namespace`` every node runs in it (``-r __ns:=NS``): the robot topics move with it
+and ``/clock`` is remapped to ``NS/clock``, because each lockstep run owns its clock and
+two runs in one domain must not publish one ``/clock`` (docs/architecture.md).
 """
 
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -31,6 +36,29 @@ class Proc:
     stopped_by_us: bool = False
 
 
+#: One or more name tokens (letters, digits, underscores; not starting with a digit).
+_NAMESPACE = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
+
+
+class NamespaceError(ValueError):
+    """A namespace ROS would refuse; the message says what a valid one looks like."""
+
+
+def normalise_namespace(namespace: str) -> str:
+    """``nimble1`` or ``/nimble1`` -> ``/nimble1``; ``/`` or empty -> ``/`` (the root)."""
+    ns = "/" + namespace.strip().strip("/") if namespace.strip().strip("/") else "/"
+    if ns != "/" and not _NAMESPACE.match(ns):
+        raise NamespaceError(f"namespace {namespace!r} is not valid: name tokens of letters, digits and "
+                             "underscores, each starting with a letter or underscore, e.g. /nimble1 or /lab/nimble1")
+    return ns
+
+
+def namespace_args(namespace: str) -> list[str]:
+    """ROS arguments that put a node of a lockstep run in ``namespace`` with its own clock."""
+    ns = normalise_namespace(namespace)
+    return [] if ns == "/" else ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"]
+
+
 def node_command(module: str, scenario: Path, run: int, extra: Sequence[str],
                  params_file: Path | None = None) -> list[str]:
     files = ["--params-file", str(params_file)] if params_file else []
@@ -46,11 +74,13 @@ def _pump(proc: Proc, stream, sink) -> None:
 
 def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | None = None,
               controller: str | None = None, params_file: Path | None = None, bag: Path | None = None,
-              grace_s: float = 10.0, log=sys.stdout) -> int:
+              grace_s: float = 10.0, log=sys.stdout, namespace: str = "/") -> int:
     """Run one scenario run through the node graph; return the graph's exit status.
 
     ``controller`` replaces the autopilot by another module (same topic contract,
-    docs/controller-interface.md); ``bag`` adds the logger, recording to that folder."""
+    docs/controller-interface.md); ``bag`` adds the logger, recording to that folder;
+    ``namespace`` runs the whole graph in it (module docstring)."""
+    ns_args = namespace_args(namespace)
     nodes = [(n, controller if n == "autopilot" and controller else m) for n, m in NODES]
     node_params = dict(node_params or {})
     if bag is not None:
@@ -64,7 +94,7 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     procs: list[Proc] = []
     for name, module in nodes:
-        extra = []
+        extra = list(ns_args)
         for assignment in node_params.get(name, []):
             extra += ["-p", assignment]
         popen = subprocess.Popen(node_command(module, scenario.resolve(), run, extra, params_file), env=env, text=True,

@@ -40,6 +40,9 @@ def main(argv: list[str] | None = None) -> int:
     graph.add_argument("--bag", type=Path, default=None, help="record every topic to this rosbag2 (MCAP) folder")
     graph.add_argument("--controller", default=None, metavar="MODULE",
                        help="python module to run instead of the autopilot (same topic contract)")
+    graph.add_argument("--namespace", default="/", metavar="NS",
+                       help="run every node in this namespace (its topics and its /clock move there), "
+                            "e.g. /nimble1: several runs can share a ROS domain")
 
     play = sub.add_parser("replay", help="publish a bag's topics with their recorded timing (rosbag2 MCAP)")
     play.add_argument("bag", type=Path, help="bag folder (or .mcap file)")
@@ -94,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     rec.add_argument("--compression", choices=("none", "zstd", "lz4"), default="none")
     rec.add_argument("--max-bag-size", type=int, default=0, metavar="BYTES", help="split into files of this size")
     rec.add_argument("--max-bag-duration", type=float, default=0.0, metavar="S", help="split every S seconds")
+    rec.add_argument("--namespace", default="/", metavar="NS",
+                     help="record the SIL graph running in this namespace (relative topic names resolve in it)")
 
     imp = sub.add_parser("import-dataverse",
                          help="convert the published Nimble flight data (.mat) to one rosbag2 bag per run")
@@ -174,10 +179,16 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(report.lines()))
         return 0
     if args.command == "record":
+        from flapping_sil.cli.graph import NamespaceError, normalise_namespace
         from flapping_sil.cli.record import record
 
+        try:
+            namespace = normalise_namespace(args.namespace)
+        except NamespaceError as exc:
+            print(f"flapping-sil record: {exc}", file=sys.stderr)
+            return 2
         return record(args.output, args.topics, args.regex, args.exclude, args.compression,
-                      args.max_bag_size, args.max_bag_duration)
+                      args.max_bag_size, args.max_bag_duration, namespace=namespace)
     if args.command == "compare":
         from flapping_sil.analysis import compare
         from flapping_sil.analysis.compare_figures import plot_comparison
@@ -226,8 +237,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "run":
         from flapping_sil.cli.graph import run_graph
 
-        return run_graph(args.scenario, args.run, params, controller=args.controller,
-                         params_file=args.params_file, bag=args.bag)
+        from flapping_sil.cli.graph import NamespaceError
+
+        try:
+            return run_graph(args.scenario, args.run, params, controller=args.controller,
+                             params_file=args.params_file, bag=args.bag, namespace=args.namespace)
+        except NamespaceError as exc:
+            print(f"flapping-sil run: {exc}", file=sys.stderr)
+            return 2
     from flapping_sil.bags.export import ExportError
     from flapping_sil.bags.writer import BagWriteError
     from flapping_sil.cli import fly  # heavy imports only after argument errors are out

@@ -13,8 +13,10 @@ from typing import Sequence, TextIO
 
 
 def record(out: Path, topics: Sequence[str] = (), regex: str = "", exclude: str = "", compression: str = "none",
-           max_bag_size: int = 0, max_bag_duration_s: float = 0.0, stream: TextIO = sys.stdout) -> int:
-    """Record until stopped; returns the exit status (0, 2 for bad arguments, 4 if the bag failed)."""
+           max_bag_size: int = 0, max_bag_duration_s: float = 0.0, stream: TextIO = sys.stdout,
+           namespace: str = "/") -> int:
+    """Record until stopped; returns the exit status (0, 2 for bad arguments, 4 if the bag failed).
+    ``namespace``: the logger's, where the SIL topics and relative names resolve."""
     if out.exists():
         print(f"flapping-sil record: {out} exists; choose a new bag folder (a bag is never overwritten)",
               file=sys.stderr)
@@ -33,7 +35,7 @@ def record(out: Path, topics: Sequence[str] = (), regex: str = "", exclude: str 
     nodes: list[LoggerNode] = []
 
     def factory() -> LoggerNode:
-        nodes.append(LoggerNode(parameter_overrides=overrides))
+        nodes.append(LoggerNode(parameter_overrides=overrides, namespace=namespace))
         return nodes[-1]
 
     code = run_node(factory)

@@ -131,8 +131,7 @@ class AutopilotNode(Node):
     def try_step(self) -> None:
         if self.k == 0:
             if common.missing_nodes(self, self.wait_for_nodes) or not (
-                    common.matched_everyone(self, self.pub_cmd, common.TOPIC_COMMAND)
-                    and common.matched_everyone(self, self.pub_status, common.TOPIC_STATUS)):
+                    common.matched_everyone(self, self.pub_cmd) and common.matched_everyone(self, self.pub_status)):
                 return
             self.start_timer.cancel()
         while not self.finished:

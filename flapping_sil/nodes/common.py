@@ -15,9 +15,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from flapping_sil.config import ConfigError, check_value
 from flapping_sil.engine.batch import EngineSettings, RunSpec
 from flapping_sil.engine.scenario import Scenario, build_runs, load_scenario
-from flapping_sil.topics import (  # noqa: F401  (re-exported: the nodes' topic names)
-    LAG_TICKS, TOPIC_ACTUATOR_STATE, TOPIC_CLOCK, TOPIC_COMMAND, TOPIC_DIAGNOSTICS, TOPIC_GROUND_TRUTH, TOPIC_IMU,
-    TOPIC_MOCAP, TOPIC_MOCAP_TICK, TOPIC_SETPOINT, TOPIC_STATUS)
+from flapping_sil import topics
+from flapping_sil.topics import LAG_TICKS, TOPIC_CLOCK, TOPIC_DIAGNOSTICS  # noqa: F401  (the global ones)
+
+# The nodes' topic names: robot topics relative to the node's namespace (several robots
+# in one domain), /clock and /diagnostics global (flapping_sil/topics.py).
+(TOPIC_IMU, TOPIC_GROUND_TRUTH, TOPIC_ACTUATOR_STATE, TOPIC_MOCAP, TOPIC_MOCAP_TICK, TOPIC_SETPOINT, TOPIC_COMMAND,
+ TOPIC_STATUS) = (topics.relative(t) for t in topics.ROBOT_TOPICS)
 
 # Lockstep traffic: every message matters and each tick waits for it, so reliable, and
 # transient local so a reader that matches a moment late still gets the first ticks
@@ -165,18 +169,20 @@ def declare_wait_for_nodes(node: Node) -> list[str]:
 
 
 def missing_nodes(node: Node, wanted: Sequence[str]) -> list[str]:
-    """Those of ``wanted`` (names or /namespace/names) not yet in this node's view of the
-    graph with subscriptions of their own."""
+    """Those of ``wanted`` not yet in this node's view of the graph with subscriptions of
+    their own: a plain name is a node in this node's namespace (another robot's logger
+    is not ours), /namespace/name any node."""
+    own = node.get_namespace().rstrip("/")
     missing = list(wanted)
     for name, namespace in node.get_node_names_and_namespaces():
-        for w in [w for w in missing if w in (name, f"{namespace.rstrip('/')}/{name}")]:
+        full = f"{namespace.rstrip('/')}/{name}"
+        for w in [w for w in missing if (w.startswith("/") and w == full) or (w == name and namespace.rstrip("/") == own)]:
             if node.get_subscriber_names_and_types_by_node(name, namespace):
                 missing.remove(w)
     return missing
 
 
-def when_ready(node: Node, wanted: Sequence[str], publishers: Sequence[tuple[Any, str]],
-               then: Callable[[], None]) -> None:
+def when_ready(node: Node, wanted: Sequence[str], publishers: Sequence[Any], then: Callable[[], None]) -> None:
     """Call ``then`` once ``wanted`` nodes are in this node's graph view and each publisher is
     matched with every reader known on its topic; at once when nothing is wanted. Discovery
     is per process: the plant seeing the recorder does not mean this node's writers do."""
@@ -185,7 +191,7 @@ def when_ready(node: Node, wanted: Sequence[str], publishers: Sequence[tuple[Any
         return
 
     def check() -> None:
-        if missing_nodes(node, wanted) or not all(matched_everyone(node, pub, topic) for pub, topic in publishers):
+        if missing_nodes(node, wanted) or not all(matched_everyone(node, pub) for pub in publishers):
             return
         timer.cancel()
         then()
@@ -193,10 +199,11 @@ def when_ready(node: Node, wanted: Sequence[str], publishers: Sequence[tuple[Any
     timer = node.create_timer(0.02, check)
 
 
-def matched_everyone(node: Node, publisher, topic: str) -> bool:
-    """True once ``publisher`` is matched with every reader the graph knows on ``topic``
-    (a logger started before the graph must not miss the first tick)."""
-    return publisher.get_subscription_count() >= node.count_subscribers(topic)
+def matched_everyone(node: Node, publisher) -> bool:
+    """True once ``publisher`` is matched with every reader the graph knows on its topic
+    (a logger started before the graph must not miss the first tick). The publisher's own
+    resolved name: count_subscribers does not apply remappings (/clock into a namespace)."""
+    return publisher.get_subscription_count() >= node.count_subscribers(publisher.topic_name)
 
 
 def finite(*values: float) -> bool:

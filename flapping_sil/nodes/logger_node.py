@@ -45,6 +45,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import UInt64MultiArray
 
+from flapping_sil import topics as sil_topics
 from flapping_sil.bags.schemas import UnknownType
 from flapping_sil.bags.writer import INFINITE, BagWriteError, BagWriter, qos_profile
 from flapping_sil.config import ConfigError
@@ -53,51 +54,55 @@ from flapping_sil.nodes import common
 
 WRITE_FAILED = 4   # exit code: the bag could not be written
 
-# topic -> (message class, ROS type name, one message per tick?)
+# topic (as in the root namespace) -> (message class, ROS type name, one message per tick?)
 TOPICS = {
-    common.TOPIC_CLOCK: (Clock, "rosgraph_msgs/msg/Clock", True),
-    common.TOPIC_IMU: (Imu, "sensor_msgs/msg/Imu", True),
-    common.TOPIC_GROUND_TRUTH: (Odometry, "nav_msgs/msg/Odometry", True),
-    common.TOPIC_ACTUATOR_STATE: (JointState, "sensor_msgs/msg/JointState", True),
-    common.TOPIC_MOCAP: (Odometry, "nav_msgs/msg/Odometry", False),
-    common.TOPIC_MOCAP_TICK: (UInt64MultiArray, "std_msgs/msg/UInt64MultiArray", True),
-    common.TOPIC_SETPOINT: (PilotSetpoint, "flapping_sil/msg/PilotSetpoint", True),
-    common.TOPIC_COMMAND: (ActuatorCommand, "flapping_sil/msg/ActuatorCommand", True),
-    common.TOPIC_STATUS: (AutopilotStatus, "flapping_sil/msg/AutopilotStatus", True),
-    common.TOPIC_DIAGNOSTICS: (DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray", False),
+    sil_topics.TOPIC_CLOCK: (Clock, "rosgraph_msgs/msg/Clock", True),
+    sil_topics.TOPIC_IMU: (Imu, "sensor_msgs/msg/Imu", True),
+    sil_topics.TOPIC_GROUND_TRUTH: (Odometry, "nav_msgs/msg/Odometry", True),
+    sil_topics.TOPIC_ACTUATOR_STATE: (JointState, "sensor_msgs/msg/JointState", True),
+    sil_topics.TOPIC_MOCAP: (Odometry, "nav_msgs/msg/Odometry", False),
+    sil_topics.TOPIC_MOCAP_TICK: (UInt64MultiArray, "std_msgs/msg/UInt64MultiArray", True),
+    sil_topics.TOPIC_SETPOINT: (PilotSetpoint, "flapping_sil/msg/PilotSetpoint", True),
+    sil_topics.TOPIC_COMMAND: (ActuatorCommand, "flapping_sil/msg/ActuatorCommand", True),
+    sil_topics.TOPIC_STATUS: (AutopilotStatus, "flapping_sil/msg/AutopilotStatus", True),
+    sil_topics.TOPIC_DIAGNOSTICS: (DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray", False),
 }
 
 
 def known_offered(topic: str) -> QoSProfile:
-    """The QoS the SIL's nodes publish ``topic`` with."""
-    return {common.TOPIC_CLOCK: common.CLOCK_QOS,
-            common.TOPIC_DIAGNOSTICS: common.DIAGNOSTICS_QOS}.get(topic, common.LOCKSTEP_QOS)
+    """The QoS the SIL's nodes publish ``topic`` (a key of TOPICS) with."""
+    return {sil_topics.TOPIC_CLOCK: common.CLOCK_QOS,
+            sil_topics.TOPIC_DIAGNOSTICS: common.DIAGNOSTICS_QOS}.get(topic, common.LOCKSTEP_QOS)
 
 
 @dataclass(frozen=True)
 class TopicSelection:
     """Which topic names to record: ``topics`` or matching ``include``, minus matching ``exclude``;
-    the SIL graph's topics when neither ``topics`` nor ``include`` is given."""
+    the SIL graph's topics (``defaults``) when neither ``topics`` nor ``include`` is given."""
 
     topics: tuple[str, ...] = ()
     include: re.Pattern | None = None
     exclude: re.Pattern | None = None
+    defaults: frozenset[str] = frozenset(TOPICS)
 
     @classmethod
-    def parse(cls, topics: Sequence[str] | None, include: str, exclude: str, source: str) -> TopicSelection:
-        """From parameter values; a bad name or regular expression is a ConfigError saying which."""
+    def parse(cls, topics: Sequence[str] | None, include: str, exclude: str, source: str,
+              defaults: frozenset[str] = frozenset(TOPICS),
+              resolve: Callable[[str], str] | None = None) -> TopicSelection:
+        """From parameter values; a bad name or regular expression is a ConfigError saying which.
+        ``resolve`` makes a relative name absolute (the node's namespace; default: the root)."""
         names = []
         for name in topics or ():
             if not name or any(c.isspace() for c in name):
                 raise ConfigError(source, "topics", f"{name!r} is not a topic name (e.g. /imu)")
-            names.append(name if name.startswith("/") else "/" + name)
+            names.append(resolve(name) if resolve else name if name.startswith("/") else "/" + name)
         patterns = []
         for key, text in (("regex", include), ("exclude", exclude)):
             try:
                 patterns.append(re.compile(text) if text else None)
             except re.error as exc:
                 raise ConfigError(source, key, f"{text!r} is not a regular expression: {exc}") from None
-        return cls(tuple(names), *patterns)
+        return cls(tuple(names), *patterns, defaults)
 
     @property
     def default(self) -> bool:
@@ -107,7 +112,7 @@ class TopicSelection:
         if self.exclude is not None and self.exclude.search(name):
             return False
         if self.default:
-            return name in TOPICS
+            return name in self.defaults
         return name in self.topics or (self.include is not None and self.include.search(name) is not None)
 
 
@@ -193,8 +198,11 @@ class LoggerNode(Node):
         if not bag:
             raise ConfigError(self.get_name(), "bag", "parameter not set: -p bag:=out/run/bag")
         self.bag = Path(bag)
+        # the SIL's topics where this logger's namespace and remappings put them: resolved -> root name
+        self.sil_topics = {self.resolve_topic_name(sil_topics.relative(t)): t for t in TOPICS}
         self.selection = TopicSelection.parse(topics.value, self.get_parameter("regex").value,
-                                              self.get_parameter("exclude").value, self.get_name())
+                                              self.get_parameter("exclude").value, self.get_name(),
+                                              frozenset(self.sil_topics), self.resolve_topic_name)
         self.drain_timeout = self.get_parameter("drain_timeout_s").value
 
         self.counts: dict[str, int] = {}                 # topic -> messages received and handed to the writer
@@ -224,9 +232,9 @@ class LoggerNode(Node):
             # nobody has matched our diagnostics yet: give a listener a moment to
             self.fail(f"cannot create bag {self.bag}: {_reason(exc)}", listener_wait_s=5.0)
             return
-        for topic, (_, type_name, _) in TOPICS.items():
+        for topic, root in self.sil_topics.items():
             if self.selection.wants(topic):
-                self.subscribe(topic, type_name, [known_offered(topic)])
+                self.subscribe(topic, TOPICS[root][1], [known_offered(root)])
         if not self.selection.default:
             self.create_timer(self.get_parameter("discovery_period_s").value, self.discover)
             self.discover()
@@ -291,14 +299,18 @@ class LoggerNode(Node):
     def _register(self, topic: str) -> None:
         """Put ``topic`` in the bag with the QoS its publishers offer (known now: one has sent)."""
         offered = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
-        fallback = [known_offered(topic)] if topic in TOPICS else []
+        fallback = [known_offered(self.sil_topics[topic])] if topic in self.sil_topics else []
         self.writer.add_topic(topic, self.types[topic], [qos_record(q) for q in offered or fallback])
         self._registered.add(topic)
         self.counts.setdefault(topic, 0)
 
     # -- recording ----------------------------------------------------------------------
+    def _per_tick(self, topic: str) -> bool:
+        """A SIL topic with one message per lockstep tick."""
+        return topic in self.sil_topics and TOPICS[self.sil_topics[topic]][2]
+
     def _recorder(self, topic: str) -> Callable[[bytes, dict], None]:
-        per_tick = self.plan is not None and topic in TOPICS and TOPICS[topic][2]
+        per_tick = self.plan is not None and self._per_tick(topic)
 
         def write(data: bytes, info: dict) -> bool:
             # log time = receive time, kept monotonic as rosbag2's writer does: topics are taken
@@ -320,7 +332,7 @@ class LoggerNode(Node):
             self._last_message = time.monotonic()
             if per_tick and not self._complete and self.counts[topic] >= self.plan.n_ticks:
                 self._complete = all(self.counts.get(t, 0) >= self.plan.n_ticks for t in self._subs
-                                     if TOPICS.get(t, (None, None, False))[2])
+                                     if self._per_tick(t))
         return record
 
     def flush_idle(self) -> None:

@@ -38,7 +38,7 @@ class MocapNode(Node):
         self.pub_tick = self.create_publisher(UInt64MultiArray, common.TOPIC_MOCAP_TICK, common.LOCKSTEP_QOS)
         # ground truth (and with it tick 0) only once our writers reach a recorder we wait for
         common.when_ready(self, common.declare_wait_for_nodes(self),
-                          [(self.pub, common.TOPIC_MOCAP), (self.pub_tick, common.TOPIC_MOCAP_TICK)],
+                          [self.pub, self.pub_tick],
                           lambda: self.create_subscription(Odometry, common.TOPIC_GROUND_TRUTH, self.on_truth,
                                                            common.LOCKSTEP_QOS))
 

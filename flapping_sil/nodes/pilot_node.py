@@ -30,7 +30,7 @@ class PilotNode(Node):
         self.exit_code = 0
         self.pub = self.create_publisher(PilotSetpoint, common.TOPIC_SETPOINT, common.LOCKSTEP_QOS)
         # the IMU (and with it tick 0) only once our writer reaches a recorder we wait for
-        common.when_ready(self, common.declare_wait_for_nodes(self), [(self.pub, common.TOPIC_SETPOINT)],
+        common.when_ready(self, common.declare_wait_for_nodes(self), [self.pub],
                           lambda: self.create_subscription(Imu, common.TOPIC_IMU, self.on_imu, common.LOCKSTEP_QOS))
 
     def on_imu(self, msg: Imu) -> None:

@@ -98,9 +98,8 @@ class PlantNode(Node):
                 or self.count_publishers(common.TOPIC_COMMAND) < 1):
             self.waiting_for = "the pilot, controller and mocap"
             return
-        topics = ((self.pub_imu, common.TOPIC_IMU), (self.pub_truth, common.TOPIC_GROUND_TRUTH),
-                  (self.pub_joints, common.TOPIC_ACTUATOR_STATE), (self.pub_clock, common.TOPIC_CLOCK))
-        if not all(common.matched_everyone(self, pub, topic) for pub, topic in topics):
+        if not all(common.matched_everyone(self, pub) for pub in (self.pub_imu, self.pub_truth, self.pub_joints,
+                                                                  self.pub_clock)):
             self.waiting_for = "matching every subscriber"
             return
         self.start_timer.cancel()
