@@ -1,16 +1,18 @@
 # ROS parameters of the SIL nodes (ros__parameters format). The scenario and run are
-# given on the command line / launch arguments; everything here can also be set with
-# -p or `ros2 param set` (the autopilot's gains while running).
+# given on the command line / launch arguments. Everything here can be set at start-up
+# with -p; while running (`ros2 param set`) only those marked "live" change anything —
+# the others are read-only and a set is refused, never accepted and ignored.
 plant:
   ros__parameters:
-    mode: lockstep              # lockstep | realtime
-    watchdog_timeout_s: 2.0     # silence of the controller before the watchdog acts
-    startup_timeout_s: 120.0    # first command (node start-up, numba compilation)
-    watchdog_action: stop       # stop (exit code 3) | hold (keep the last command)
-    command_delay_ticks: -1     # -1: the scenario's engine.command_delay_ticks; 1: pipelined, one tick late
+    mode: lockstep              # lockstep | realtime (read-only)
+    watchdog_timeout_s: 2.0     # silence of the controller before the watchdog acts (live)
+    startup_timeout_s: 120.0    # first command (node start-up, numba compilation) (read-only)
+    watchdog_action: stop       # stop (exit code 3) | hold (keep the last command) (read-only)
+    bad_command_error_fraction: 0.1   # share of bad commands in a 1 s report that makes it an ERROR (read-only)
+    command_delay_ticks: -1     # -1: the scenario's engine.command_delay_ticks; 1: pipelined, one tick late (read-only)
     # wait_for_nodes: [logger]  # first messages wait for these (run --bag / bag:= set it for all four nodes)
 autopilot:
   ros__parameters:
     command_delay_ticks: -1
-    pd.kp: 0.511
-    pd.kd: 0.0654
+    pd.kp: 0.511                # live, as every autopilot gain (pd.*, reference.*, command_filter.*)
+    pd.kd: 0.0654               # live on the autopilot; scheduled_pd refuses it (schedule.kd is live there)

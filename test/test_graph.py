@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import io
 import math
@@ -156,33 +157,76 @@ def test_pipelined_graph_with_the_computation_delay_matches_the_batch_engine(tmp
     assert np.max(np.abs(commands[:-1] - delayed["cmd_dihedral_cmd"][0][1:])) < 1e-9
 
 
-def test_killed_controller_ends_the_run_with_a_clear_status(tmp_path):
-    path = short_scenario(tmp_path, duration=30.0)
-    log = io.StringIO()
-
-    def kill_autopilot_soon():
+def _kill_soon(module: str, path: Path, log: io.StringIO, killed: list) -> threading.Thread:
+    """SIGKILL the process running ``module`` on ``path`` 2 s into the flight; the kill's
+    time goes into ``killed``."""
+    def kill() -> None:
         import os
         import signal
         import subprocess
 
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
-            out = subprocess.run(["pgrep", "-f", f"flapping_sil.nodes.autopilot_node.*{path}"],
-                                 capture_output=True, text=True).stdout.split()
+            out = subprocess.run(["pgrep", "-f", f"{module}.*{path}"], capture_output=True, text=True).stdout.split()
             if out and "graph discovered" in log.getvalue():
-                time.sleep(3.0)
+                time.sleep(2.0)
                 os.kill(int(out[0]), signal.SIGKILL)
+                killed.append(time.monotonic())
                 return
             time.sleep(0.2)
 
-    killer = threading.Thread(target=kill_autopilot_soon)
-    killer.start()
+    thread = threading.Thread(target=kill)
+    thread.start()
+    return thread
+
+
+def test_killed_controller_stops_the_graph_within_a_second(tmp_path):
+    path = short_scenario(tmp_path, duration=30.0)
+    log, killed = io.StringIO(), []
+    killer = _kill_soon("flapping_sil.nodes.autopilot_node", path, log, killed)
     code = run_graph(path, 0, node_params={"plant": ["watchdog_timeout_s:=0.5"]}, log=log)
+    done = time.monotonic()
     killer.join()
     text = log.getvalue()
-    assert code != 0
-    assert "autopilot exited with -9" in text or "no actuator command" in text, text[-2000:]
+    assert code == 1 and killed
+    assert "autopilot exited with -9: the flight cannot go on; stopping the graph" in text, text[-2000:]
+    assert done - killed[0] < 2.5, text[-2000:]           # ≤ 1 s to stop, plus the 20 ms poll and exits
     assert "Traceback" not in text
+
+
+def test_killed_logger_stops_the_flight_unless_told_to_fly_on(tmp_path):
+    path = short_scenario(tmp_path, duration=30.0)
+    log, killed = io.StringIO(), []
+    killer = _kill_soon("flapping_sil.nodes.logger_node", path, log, killed)
+    code = run_graph(path, 0, bag=tmp_path / "bag", log=log)
+    done = time.monotonic()
+    killer.join()
+    text = log.getvalue()
+    assert code == 1 and killed
+    assert "logger exited with -9: the flight is no longer recorded; stopping the graph" in text, text[-2000:]
+    assert done - killed[0] < 2.5, text[-2000:]
+
+    path = short_scenario(tmp_path, duration=4.0)
+    log, killed = io.StringIO(), []
+    killer = _kill_soon("flapping_sil.nodes.logger_node", path, log, killed)
+    code = run_graph(path, 0, bag=tmp_path / "bag2", log=log, keep_flying_unrecorded=True)
+    killer.join()
+    text = log.getvalue()
+    assert code == 1 and "run complete" in text and "logger: exit -9" in text, text[-2000:]
+
+
+def test_the_watchdogs_exit_code_is_the_runs(tmp_path):
+    # a "controller" that never answers (a module without a node): the plant's start-up
+    # watchdog ends the run with 3, and run says so with the same code
+    path = short_scenario(tmp_path, duration=2.0)
+    log = io.StringIO()
+    started = time.monotonic()
+    code = run_graph(path, 0, controller="flapping_sil.nodes.convert", log=log,
+                     node_params={"plant": ["startup_timeout_s:=2.0"]})
+    text = log.getvalue()
+    assert code == 3, text[-2000:]
+    assert "[graph] plant: exit 3" in text and "plant exited with 3: stopping the graph" in text
+    assert time.monotonic() - started < 30
 
 
 def test_bad_scenario_file_fails_every_node_clearly(tmp_path):
@@ -224,66 +268,100 @@ def _wait(future, node, timeout=30.0):
     return future.result()
 
 
-def test_autopilot_gains_change_at_runtime_and_bad_values_are_refused(tmp_path):
-    from rclpy.parameter import Parameter
+@contextlib.contextmanager
+def _parameters_of(module: str, path: Path, node_name: str, timeout_s: float = 60.0):
+    """Run ``module`` alone and talk to its parameter services: yields (set one, get, output),
+    where set one returns the SetParametersResult and output gets the node's log at the end."""
     from rclpy.parameter_client import AsyncParameterClient
 
-    path = short_scenario(tmp_path)
-    proc = _spawn("flapping_sil.nodes.autopilot_node", path)
+    proc = _spawn(module, path)
     rclpy.init()
     node = rclpy.create_node("param_test")
+    output: list[str] = []
     try:
-        client = AsyncParameterClient(node, "autopilot")
-        assert client.wait_for_services(timeout_sec=60.0)
-        ok = _wait(client.set_parameters([Parameter("pd.kd", value=0.05)]), node)
-        assert ok.results[0].successful
-        got = _wait(client.get_parameters(["pd.kd"]), node)
-        assert got.values[0].double_value == 0.05
-        for bad in (-1.0, float("nan")):
-            res = _wait(client.set_parameters([Parameter("pd.kd", value=bad)]), node)
-            assert not res.results[0].successful
-            assert "pd.kd" in res.results[0].reason
-        got = _wait(client.get_parameters(["pd.kd"]), node)
-        assert got.values[0].double_value == 0.05  # the refused values never took effect
-        # start-up parameters are read-only: ROS refuses a change instead of ignoring it
-        res = _wait(client.set_parameters([Parameter("scenario", value="other.yaml")]), node)
-        assert not res.results[0].successful and "read-only" in res.results[0].reason
+        client = AsyncParameterClient(node, node_name)
+        assert client.wait_for_services(timeout_sec=timeout_s)
+        yield (lambda param: _wait(client.set_parameters([param]), node).results[0],
+               lambda names: _wait(client.get_parameters(names), node).values, output)
     finally:
         node.destroy_node()
         rclpy.shutdown()
-        out = _stop(proc)
-    assert "Traceback" not in out, out
+        output.append(_stop(proc))
 
 
-def test_plant_rejects_non_finite_commands_and_reports_them(tmp_path):
+def test_autopilot_gains_change_at_runtime_and_bad_values_are_refused(tmp_path):
+    from rclpy.parameter import Parameter
+
+    with _parameters_of("flapping_sil.nodes.autopilot_node", short_scenario(tmp_path), "autopilot") as (
+            set_one, get, output):
+        assert set_one(Parameter("pd.kd", value=0.05)).successful
+        assert get(["pd.kd"])[0].double_value == 0.05
+        for bad in (-1.0, float("nan")):
+            res = set_one(Parameter("pd.kd", value=bad))
+            assert not res.successful and "pd.kd" in res.reason
+        assert get(["pd.kd"])[0].double_value == 0.05  # the refused values never took effect
+        # start-up parameters are read-only: ROS refuses a change instead of ignoring it
+        res = set_one(Parameter("scenario", value="other.yaml"))
+        assert not res.successful and "read-only" in res.reason
+    assert "Traceback" not in output[0], output[0]
+
+
+def test_plant_watchdog_timeout_is_live_and_start_up_parameters_are_read_only(tmp_path):
+    from rclpy.parameter import Parameter
+
+    with _parameters_of("flapping_sil.nodes.plant_node", short_scenario(tmp_path), "plant") as (set_one, _, output):
+        assert set_one(Parameter("watchdog_timeout_s", value=0.7)).successful
+        assert not set_one(Parameter("watchdog_timeout_s", value=-1.0)).successful   # outside its range
+        for name, value in (("mode", "realtime"), ("watchdog_action", "hold"), ("startup_timeout_s", 5.0)):
+            res = set_one(Parameter(name, value=value))
+            assert not res.successful and "read-only" in res.reason, name
+    assert "watchdog timeout now 0.7 s" in output[0] and "Traceback" not in output[0], output[0]
+
+
+def test_scheduled_pd_refuses_the_gain_its_schedule_owns_and_takes_a_new_schedule(tmp_path):
+    from rclpy.parameter import Parameter
+
+    with _parameters_of("flapping_sil.nodes.scheduled_pd_node", short_scenario(tmp_path), "autopilot",
+                        timeout_s=90.0) as (set_one, get, output):
+        res = set_one(Parameter("pd.kd", value=0.05))
+        assert not res.successful and "schedule.kd" in res.reason
+        speeds = get(["schedule.speeds"])[0].double_array_value
+        assert len(speeds) >= 2
+        res = set_one(Parameter("schedule.kd", value=[0.08]))
+        assert not res.successful and f"{len(speeds)} gains" in res.reason
+        assert set_one(Parameter("schedule.kd", value=[0.08] * len(speeds))).successful
+        res = set_one(Parameter("schedule.speeds", value=[0.0, 1.0]))
+        assert not res.successful and "read-only" in res.reason
+    assert "K_D schedule now [0.08" in output[0] and "Traceback" not in output[0], output[0]
+
+
+def _fly_plant_with(path: Path, command_of_tick) -> tuple[list[int], list, str, float]:
+    """Fly the plant node alone, this process as its controller sending
+    ``command_of_tick(k)`` for every tick; returns the IMU ticks seen, the diagnostics,
+    the plant's output and the flight's wall time."""
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import Imu
 
-    path = short_scenario(tmp_path, duration=0.05)
-    n = load_scenario(path).n_ticks
     proc = _spawn("flapping_sil.nodes.plant_node", path)
     rclpy.init()
     node = rclpy.create_node("fake_controller")
     diagnostics, imu_ticks = [], []
     try:
         pub = node.create_publisher(ActuatorCommand, topics.TOPIC_COMMAND, common.LOCKSTEP_QOS)
-        for _ in range(2):
+        for _ in range(2):        # the plant starts once its IMU has two readers (pilot and controller)
             node.create_subscription(Imu, topics.TOPIC_IMU,
                                      lambda m: imu_ticks.append(common.tick_of_stamp(m.header.stamp, 1 / 512)),
                                      common.LOCKSTEP_QOS)
         node.create_subscription(Odometry, topics.TOPIC_GROUND_TRUTH, lambda m: None, common.LOCKSTEP_QOS)
         node.create_subscription(DiagnosticArray, topics.TOPIC_DIAGNOSTICS, diagnostics.append, 10)
-        sent = -1
-        deadline = time.monotonic() + 90
-        while proc.poll() is None and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.05)
+        sent, started = -1, time.monotonic()
+        while proc.poll() is None and time.monotonic() - started < 120:
+            rclpy.spin_once(node, timeout_sec=0.01)
             newest = max(set(imu_ticks), default=-1)
             if newest > sent:
-                k = newest
-                bad = k in (0, 3)
-                pub.publish(ActuatorCommand(tick=k, dihedral=float("nan") if bad else 0.0,
-                                            frequency_left=float("inf") if bad else 16.6, frequency_right=16.6))
-                sent = k
+                pub.publish(ActuatorCommand(tick=newest, **command_of_tick(newest)))
+                sent = newest
+        wall = time.monotonic() - started
         assert proc.wait(timeout=30) == 0
         for _ in range(20):
             rclpy.spin_once(node, timeout_sec=0.05)
@@ -291,10 +369,41 @@ def test_plant_rejects_non_finite_commands_and_reports_them(tmp_path):
         node.destroy_node()
         rclpy.shutdown()
         out = _stop(proc) if proc.poll() is None else proc.stdout.read()
+    return imu_ticks, diagnostics, out, wall
+
+
+def test_plant_rejects_non_finite_commands_and_reports_them(tmp_path):
+    path = short_scenario(tmp_path, duration=0.05)
+    n = load_scenario(path).n_ticks
+
+    def command(k: int) -> dict:
+        bad = k in (0, 3)
+        absurd = k == 5                          # finite, far outside the ±18° servo range
+        return {"dihedral": float("nan") if bad else 1e308 if absurd else 0.0,
+                "frequency_left": float("inf") if bad else 16.6, "frequency_right": 16.6}
+
+    imu_ticks, diagnostics, out, _ = _fly_plant_with(path, command)
     assert sorted(set(imu_ticks)) == list(range(n)), "the plant must go on past rejected commands"
-    messages = [s.message for d in diagnostics for s in d.status]
-    assert sum("rejected non-finite command" in m for m in messages) == 2
-    assert "2 commands rejected" in out and "Traceback" not in out
+    # one aggregated report, as diagnostic_updater would send, not one per command
+    reports = [s for d in diagnostics for s in d.status if "bad actuator commands" in s.message]
+    assert len(reports) == 1, [s.message for s in reports]
+    assert "2 non-finite" in reports[0].message and "1 outside the actuator range" in reports[0].message
+    assert reports[0].name == "/plant"
+    assert "2 commands rejected, 1 clipped" in out and "Traceback" not in out
+
+
+def test_a_flood_of_bad_commands_is_reported_once_a_second_as_an_error(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    path = short_scenario(tmp_path, duration=2.0)
+    n = load_scenario(path).n_ticks
+    _, diagnostics, out, wall = _fly_plant_with(
+        path, lambda k: {"dihedral": float("nan"), "frequency_left": 16.6, "frequency_right": 16.6})
+    reports = [s for d in diagnostics for s in d.status if "bad actuator commands" in s.message]
+    assert 1 <= len(reports) <= wall + 2                 # once a second, plus the last at the end
+    assert all(r.level == DiagnosticStatus.ERROR for r in reports)   # every tick bad: past the 10 %
+    assert sum(int(next(v.value for v in r.values if v.key == "rejected_since_last")) for r in reports) == n
+    assert f"{n} commands rejected" in out
 
 
 def test_swapped_controller_flies_the_same_contract(tmp_path):

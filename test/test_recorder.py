@@ -188,7 +188,7 @@ def test_flight_loses_no_message_on_any_topic(flight):
     assert counts[sil_topics.TOPIC_MOCAP] == ticks[-1][1] > 0
     # ... and the plant's one report (no rejected commands, no watchdog)
     diagnostics = [s for _, m in iter_decoded(flight.bag, [sil_topics.TOPIC_DIAGNOSTICS]) for s in m.status]
-    assert [(s.name, s.message) for s in diagnostics] == [("plant", "run complete")]
+    assert [(s.name, s.message) for s in diagnostics] == [("/plant", "run complete")]
     assert "0 commands rejected" in flight.log
     assert re.search(r"real-time factor [0-9.]+", flight.log)      # lockstep: as fast as the graph goes
     assert flight.meta["message_count"] == sum(counts.values())
@@ -386,7 +386,7 @@ def test_full_disk_mid_flight_fails_the_graph_clearly(tmp_path):
     assert {t: n for t, n in said.items() if n} == found
     assert int(in_file.group(1)) == sum(found.values())
     assert "Traceback" not in "".join(line for line in out.splitlines(True) if line.startswith("[logger]"))
-    errors = [s for d in diagnostics for s in d.status if s.name == "logger"]
+    errors = [s for d in diagnostics for s in d.status if s.name == "/logger"]
     assert [s.level for s in errors] == [DiagnosticStatus.ERROR]
     assert str(bag) in errors[0].message and "File too large" in errors[0].message
 
@@ -407,7 +407,7 @@ def test_impossible_bag_path_fails_the_graph_clearly(tmp_path):
     assert code != 0
     assert "logger exited with 4" in text and f"cannot create bag {bag}" in text and "Not a directory" in text, text
     assert "Traceback" not in "".join(line for line in text.splitlines(True) if line.startswith("[logger]"))
-    errors = [s for d in diagnostics for s in d.status if s.name == "logger"]
+    errors = [s for d in diagnostics for s in d.status if s.name == "/logger"]
     assert errors and errors[0].level == DiagnosticStatus.ERROR and str(bag) in errors[0].message
 
 
@@ -425,7 +425,7 @@ def test_unmatchable_publisher_is_reported_not_silently_missed(tmp_path):
         # recorder's (volatile) diagnostics: offer new ones until a report arrives.
         qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
         deadline = time.monotonic() + 60
-        while not any(s.name == "logger" for d in diagnostics for s in d.status) and time.monotonic() < deadline:
+        while not any(s.name == "/logger" for d in diagnostics for s in d.status) and time.monotonic() < deadline:
             pub = side.node.create_publisher(Imu, sil_topics.TOPIC_IMU, qos)
             time.sleep(0.5)
             side.node.destroy_publisher(pub)
@@ -435,7 +435,7 @@ def test_unmatchable_publisher_is_reported_not_silently_missed(tmp_path):
         side.close()
         if proc.poll() is None:
             proc.kill()
-    warnings = [s for d in diagnostics for s in d.status if s.name == "logger"]
+    warnings = [s for d in diagnostics for s in d.status if s.name == "/logger"]
     assert warnings and warnings[0].level == DiagnosticStatus.WARN
     assert "/imu" in warnings[0].message and "reliability" in warnings[0].message
     assert proc.returncode == 0 and "cannot match" in out and "Traceback" not in out

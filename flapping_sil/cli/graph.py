@@ -74,12 +74,15 @@ def _pump(proc: Proc, stream, sink) -> None:
 
 def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | None = None,
               controller: str | None = None, params_file: Path | None = None, bag: Path | None = None,
-              grace_s: float = 10.0, log=sys.stdout, namespace: str = "/") -> int:
+              grace_s: float = 10.0, log=sys.stdout, namespace: str = "/",
+              keep_flying_unrecorded: bool = False) -> int:
     """Run one scenario run through the node graph; return the graph's exit status.
 
     ``controller`` replaces the autopilot by another module (same topic contract,
     docs/controller-interface.md); ``bag`` adds the logger, recording to that folder;
-    ``namespace`` runs the whole graph in it (module docstring)."""
+    ``namespace`` runs the whole graph in it (module docstring). A node that fails stops
+    the flight at once — the logger too, unless ``keep_flying_unrecorded`` — and the exit
+    status is the plant's when it failed (3: its watchdog), else 1."""
     ns_args = namespace_args(namespace)
     nodes = [(n, controller if n == "autopilot" and controller else m) for n, m in NODES]
     node_params = dict(node_params or {})
@@ -103,16 +106,26 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
         threading.Thread(target=_pump, args=(proc, popen.stdout, log), daemon=True).start()
         procs.append(proc)
     plant = procs[0]
+    failure: Proc | None = None
     try:
         while plant.popen.poll() is None:
-            failed = [p for p in procs if p.popen.poll() not in (None, 0)]
+            failed = [p for p in procs if p.popen.poll() not in (None, 0)
+                      and not (keep_flying_unrecorded and p.name == "logger")]
             if failed:
-                log.write(f"[graph] {failed[0].name} exited with {failed[0].popen.returncode}: stopping the graph\n")
+                failure = failed[0]
+                what = ("the flight is no longer recorded" if failure.name == "logger"
+                        else "the flight cannot go on")
+                log.write(f"[graph] {failure.name} exited with {failure.popen.returncode}: {what}; "
+                          "stopping the graph\n")
                 break
-            time.sleep(0.05)
-        deadline = time.monotonic() + grace_s
-        while time.monotonic() < deadline and any(p.popen.poll() is None for p in procs):
-            time.sleep(0.05)
+            time.sleep(0.02)
+        if failure is None and plant.popen.returncode == 0:
+            # a complete run: the others know its last tick and end by themselves
+            deadline = time.monotonic() + grace_s
+            while time.monotonic() < deadline and any(p.popen.poll() is None for p in procs):
+                time.sleep(0.05)
+        elif failure is None:
+            log.write(f"[graph] plant exited with {plant.popen.returncode}: stopping the graph\n")
     except KeyboardInterrupt:
         log.write("[graph] interrupted: stopping the graph\n")
     finally:
@@ -122,11 +135,20 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
                                                              next(p for p in procs if p.name == n).stopped_by_us)}
     for name, code in codes.items():
         log.write(f"[graph] {name}: exit {code}\n")
+    # the plant's own status when it failed (3: its watchdog ended the run), else 1
+    if bad.get("plant", 0) > 0:
+        return bad["plant"]
     return 1 if bad else 0
 
 
+#: How long a flying node may take to stop on SIGINT before SIGTERM, then SIGKILL [s];
+#: the logger gets longer: it still writes what has arrived and closes the bag.
+STOP_WAIT_S = 0.8
+LOGGER_STOP_WAIT_S = 6.0
+
+
 def _stop(procs: list[Proc], log) -> None:
-    for sig, wait in ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
         alive = [p for p in procs if p.popen.poll() is None]
         if not alive:
             return
@@ -137,6 +159,12 @@ def _stop(procs: list[Proc], log) -> None:
                 os.killpg(p.popen.pid, sig)
             except ProcessLookupError:
                 pass
-        deadline = time.monotonic() + wait
-        while time.monotonic() < deadline and any(p.popen.poll() is None for p in alive):
-            time.sleep(0.05)
+        start = time.monotonic()
+        while any(p.popen.poll() is None and time.monotonic() - start < _stop_wait(p, sig) for p in alive):
+            time.sleep(0.02)
+
+
+def _stop_wait(proc: Proc, sig: signal.Signals) -> float:
+    if sig == signal.SIGKILL:
+        return 3.0
+    return LOGGER_STOP_WAIT_S if proc.name == "logger" and sig == signal.SIGINT else STOP_WAIT_S

@@ -40,6 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     graph.add_argument("--bag", type=Path, default=None, help="record every topic to this rosbag2 (MCAP) folder")
     graph.add_argument("--controller", default=None, metavar="MODULE",
                        help="python module to run instead of the autopilot (same topic contract)")
+    graph.add_argument("--keep-flying-unrecorded", action="store_true",
+                       help="if the logger (--bag) dies, report it and fly on (default: stop the flight at once)")
     graph.add_argument("--namespace", default="/", metavar="NS",
                        help="run every node in this namespace (its topics and its /clock move there), "
                             "e.g. /nimble1: several runs can share a ROS domain")
@@ -241,7 +243,8 @@ def main(argv: list[str] | None = None) -> int:
 
         try:
             return run_graph(args.scenario, args.run, params, controller=args.controller,
-                             params_file=args.params_file, bag=args.bag, namespace=args.namespace)
+                             params_file=args.params_file, bag=args.bag, namespace=args.namespace,
+                             keep_flying_unrecorded=args.keep_flying_unrecorded)
         except NamespaceError as exc:
             print(f"flapping-sil run: {exc}", file=sys.stderr)
             return 2

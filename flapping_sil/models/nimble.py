@@ -326,6 +326,8 @@ def NimblePlant(params: NimbleParams | None = None) -> Plant:
         evaluate=nimble_evaluate,
         mix=nimble_mix,
         record=params,
+        input_bounds=((-math.radians(params.dihedral_limit_deg), math.radians(params.dihedral_limit_deg)),
+                      (params.freq_min_hz, params.freq_max_hz), (params.freq_min_hz, params.freq_max_hz)),
     )
 
 

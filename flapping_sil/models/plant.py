@@ -60,6 +60,9 @@ class Plant:
     # PLANT_* id: which kernels the compiled loops call; -1: Python-level use only
     # (analysis of a plant that has no branch in flapping_sil.models.kernels)
     kind: int = -1
+    # (lo, hi) per input: the actuator range the kernels clip a command to (empty: unbounded),
+    # so a node can count and report commands outside it
+    input_bounds: tuple[tuple[float, float], ...] = ()
 
     @property
     def n_state(self) -> int:

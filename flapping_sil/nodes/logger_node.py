@@ -393,7 +393,8 @@ class LoggerNode(Node):
         self.report(DiagnosticStatus.WARN, message)
 
     def report(self, level: int, message: str) -> None:
-        status = DiagnosticStatus(level=level, name="logger", hardware_id="flapping_sil", message=message)
+        status = DiagnosticStatus(level=level, name=self.get_fully_qualified_name(), hardware_id="flapping_sil",
+                                  message=message)
         status.values = [KeyValue(key="bag", value=str(self.bag)),
                          KeyValue(key="messages", value=str(sum(self.counts.values())))]
         array = DiagnosticArray(status=[status])

@@ -5,6 +5,11 @@ wait for the autopilot's command for tick k, integrate to k+1, repeat, as fast a
 graph answers. Real time: the same at 512 Hz wall clock with the newest command,
 counting overruns. A watchdog reports a silent autopilot on /diagnostics and, as
 configured, holds the last command or ends the run (exit code 3).
+
+Bad commands are reported the way diagnostic_updater does it: counted, and once a second
+one status with the counts since the last report — non-finite commands (rejected, the last
+valid one held) and commands outside the actuator's range (clipped by the model) — WARN,
+or ERROR when more than ``bad_command_error_fraction`` of the ticks in that second were bad.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from nav_msgs.msg import Odometry
@@ -34,8 +39,11 @@ class PlantNode(Node):
         self.declare_parameter("mode", "lockstep", ParameterDescriptor(
             description="lockstep: wait for each command; realtime: 512 Hz wall clock", read_only=True))
         self.declare_parameter("watchdog_timeout_s", 2.0, ParameterDescriptor(
-            description="silence of the autopilot after which the watchdog acts [s]",
+            description="silence of the autopilot after which the watchdog acts [s]; live (ros2 param set)",
             floating_point_range=[FloatingPointRange(from_value=0.01, to_value=3600.0, step=0.0)]))
+        self.declare_parameter("bad_command_error_fraction", 0.1, ParameterDescriptor(
+            description="share of the ticks of a one-second report with bad commands above which it is an ERROR",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0, step=0.0)], read_only=True))
         self.declare_parameter("startup_timeout_s", 120.0, ParameterDescriptor(
             description="time allowed for the first command (node start-up, compilation) [s]",
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=3600.0, step=0.0)], read_only=True))
@@ -52,6 +60,8 @@ class PlantNode(Node):
                 raise common.ConfigError(self.get_name(), name, f"{value!r} is not one of {', '.join(allowed)}")
         self.timeout = self.get_parameter("watchdog_timeout_s").value
         self.startup_timeout = self.get_parameter("startup_timeout_s").value
+        self.error_fraction = self.get_parameter("bad_command_error_fraction").value
+        self.add_on_set_parameters_callback(self.on_set_parameters)
 
         # With the one-tick computation delay, x_{k+1} needs only the command of tick k-1, so
         # the lockstep plant publishes tick k+1 while the controller still works on tick k:
@@ -62,7 +72,10 @@ class PlantNode(Node):
             else self.plan.settings
         self.side = PlantSide(self.plan.run, settings)
         self.command = self.side.held.copy()
-        self.rejected = 0
+        self.rejected = 0                     # non-finite commands, in all
+        self.clipped = 0                      # finite commands outside the actuator range, in all
+        self.reported = (0, 0, 0)             # (rejected, clipped, tick) at the last bad-command report
+        self.bounds = np.array(self.plan.run.plant.input_bounds, dtype=float).reshape(-1, 2)
         self.overruns = 0
         self.finished = False
         self.exit_code = 0
@@ -83,6 +96,15 @@ class PlantNode(Node):
         self.waiting_for = "the graph's first command"
         self.start_timer = self.create_timer(0.02, self.on_start_check)
         self.create_timer(0.05, self.on_watchdog)
+        self.create_timer(1.0, self.report_bad_commands)
+
+    def on_set_parameters(self, params: list) -> SetParametersResult:
+        """watchdog_timeout_s is live (the descriptor has checked its range already)."""
+        for p in params:
+            if p.name == "watchdog_timeout_s":
+                self.timeout = float(p.value)
+                self.get_logger().info(f"watchdog timeout now {self.timeout:g} s")
+        return SetParametersResult(successful=True)
 
     def on_start_check(self) -> None:
         """Tick 0 goes out once the graph is discovered: the IMU's readers (pilot and
@@ -127,13 +149,14 @@ class PlantNode(Node):
     def on_command(self, msg: ActuatorCommand) -> None:
         values = (msg.dihedral, msg.frequency_left, msg.frequency_right)
         if not common.finite(*values):
-            self.rejected += 1
-            self.report(DiagnosticStatus.WARN, f"rejected non-finite command at tick {msg.tick}: {values}")
+            self.rejected += 1                   # reported once a second (report_bad_commands)
             if self.mode == "lockstep" and msg.tick == self.awaited:
                 self.answered = msg.tick
                 self.heard()
                 self.step(self.command)          # hold the last valid command
             return
+        if self.bounds.size and np.any((np.array(values) < self.bounds[:, 0]) | (np.array(values) > self.bounds[:, 1])):
+            self.clipped += 1                    # the model clips it; reported once a second
         if self.mode == "realtime":
             if self.answered < 0:                  # the wall clock starts with the controller
                 self.wall_start = time.perf_counter()
@@ -203,21 +226,36 @@ class PlantNode(Node):
             if self.mode == "lockstep":
                 self.step(self.command)          # one held tick per watchdog period
 
+    def report_bad_commands(self) -> None:
+        """One status a second with the bad commands since the last one (none: no report)."""
+        rejected, clipped, tick = self.rejected - self.reported[0], self.clipped - self.reported[1], self.reported[2]
+        if self.finished or not (rejected or clipped):
+            return
+        ticks = max(1, self.side.k - tick)
+        level = DiagnosticStatus.ERROR if (rejected + clipped) / ticks > self.error_fraction else DiagnosticStatus.WARN
+        self.report(level, f"bad actuator commands over the last {ticks} ticks: {rejected} non-finite (rejected, "
+                           f"the last valid one held), {clipped} outside the actuator range (clipped)",
+                    rejected_since_last=rejected, clipped_since_last=clipped)
+        self.reported = (self.rejected, self.clipped, self.side.k)
+
     def finish(self, code: int, reason: str) -> None:
+        self.report_bad_commands()
         wall = time.perf_counter() - self.wall_start
         sim = self.side.k * self.plan.dt
         self.report(DiagnosticStatus.OK if code == 0 else DiagnosticStatus.ERROR, reason,
                     real_time_factor=sim / wall if wall > 0 else math.inf)
         self.get_logger().info(f"{reason}: {self.side.k} ticks, {sim:.3f} s simulated in {wall:.3f} s "
-                               f"(real-time factor {sim / wall:.2f}), {self.rejected} commands rejected, "
+                               f"(real-time factor {sim / wall:.2f}), {self.rejected} commands rejected, {self.clipped} clipped, "
                                f"{self.overruns} overruns")
         common.flush(self.pub_diag, self.pub_clock, self.pub_imu, self.pub_truth, self.pub_joints)
         self.exit_code = code
         self.finished = True
 
     def report(self, level: int, message: str, **values: float) -> None:
-        status = DiagnosticStatus(level=level, name="plant", hardware_id="flapping_sil", message=message)
-        fields = {"tick": self.side.k, "rejected_commands": self.rejected, "overruns": self.overruns, **values}
+        status = DiagnosticStatus(level=level, name=self.get_fully_qualified_name(), hardware_id="flapping_sil",
+                                  message=message)
+        fields = {"tick": self.side.k, "rejected_commands": self.rejected, "clipped_commands": self.clipped,
+                  "overruns": self.overruns, **values}
         status.values = [KeyValue(key=k, value=f"{v}") for k, v in fields.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = common.stamp_of_tick(self.side.k, self.plan.dt)

@@ -3,19 +3,24 @@ K_D scheduled over forward speed (flapping_sil.autopilot.schedule).
 
 Same topics as the autopilot (docs/controller-interface.md). The speed comes from
 /ground_truth: a SIL-only design choice (the robot would use a speed estimate), made
-so the example stays short. Start it with
+so the example stays short. The schedule owns K_D: ``pd.kd`` is refused (it would be
+overwritten every tick); ``schedule.kd`` (one gain per ``schedule.speeds`` entry, read-only)
+is live, e.g. ``ros2 param set /autopilot schedule.kd "[0.07, 0.08, ...]"``. Start it with
 ``flapping-sil run SCENARIO --controller flapping_sil.nodes.scheduled_pd_node``.
 """
 
 from __future__ import annotations
 
+import math
 import sys
 
+import numpy as np
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
 from flapping_sil.autopilot import paparazzi as ap
 from flapping_sil.autopilot.pd import PD_P_KD
-from flapping_sil.autopilot.schedule import design_kd_schedule
+from flapping_sil.autopilot.schedule import GainSchedule, design_kd_schedule
 from flapping_sil.nodes import common
 from flapping_sil.nodes.autopilot_node import AutopilotNode
 
@@ -28,7 +33,27 @@ class ScheduledPDNode(AutopilotNode):
         self.schedule = design_kd_schedule(self.plan.run.plant.record, self.side.params.pd.kp)
         self.get_logger().info("K_D schedule: " + ", ".join(
             f"{v:.1f} m/s: {kd:.4f} s" for v, kd in zip(self.schedule.speeds, self.schedule.kd)))
+        self.declare_parameter("schedule.speeds", [float(v) for v in self.schedule.speeds], ParameterDescriptor(
+            description="forward speeds of the K_D schedule [m/s] (designed at start-up)", read_only=True))
+        self.declare_parameter("schedule.kd", [float(k) for k in self.schedule.kd], ParameterDescriptor(
+            description="K_D at each schedule.speeds entry [s], interpolated between, held beyond; live"))
+        self.add_on_set_parameters_callback(self.on_schedule_parameters)
         self.create_subscription(Odometry, common.TOPIC_GROUND_TRUTH, self.on_speed, common.LOCKSTEP_QOS)
+
+    def on_schedule_parameters(self, params: list) -> SetParametersResult:
+        """Refuse what the schedule would overwrite; apply a new schedule.kd."""
+        for p in params:
+            if p.name == "pd.kd":
+                return SetParametersResult(successful=False, reason=(
+                    "pd.kd is scheduled over forward speed on this controller: set schedule.kd instead"))
+            if p.name == "schedule.kd":
+                kd = np.asarray(p.value, dtype=float)
+                if kd.shape != self.schedule.speeds.shape or not all(math.isfinite(k) and 0.0 <= k <= 1.0 for k in kd):
+                    return SetParametersResult(successful=False, reason=(
+                        f"schedule.kd needs {len(self.schedule.speeds)} gains in [0, 1] s, one per schedule.speeds entry"))
+                self.schedule = GainSchedule(self.schedule.speeds, kd)
+                self.get_logger().info(f"K_D schedule now {kd.tolist()}")
+        return SetParametersResult(successful=True)
 
     def on_speed(self, msg: Odometry) -> None:
         k = common.tick_of_stamp(msg.header.stamp, self.plan.dt)
