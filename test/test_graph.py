@@ -233,9 +233,31 @@ def test_bad_scenario_file_fails_every_node_clearly(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("name: x\nduration_s: 1.0\npilot: {segments: [{kind: wobble, duration: 1}]}\n")
     log = io.StringIO()
-    assert run_graph(bad, 0, log=log, grace_s=2.0) != 0
+    assert run_graph(bad, 0, log=log, grace_s=2.0) == 2          # the plant's configuration-error status
     text = log.getvalue()
     assert "pilot.segments[0].kind" in text and "Traceback" not in text
+    assert text.count("configuration error:") == 1, text         # printed once, not once per node
+
+
+def test_a_second_graph_on_the_same_names_is_refused_in_one_line(tmp_path):
+    path = short_scenario(tmp_path, duration=30.0)
+    log = io.StringIO()
+    first = threading.Thread(target=lambda: run_graph(path, 0, log=log, node_params={"plant": ["watchdog_timeout_s:=5.0"]}))
+    first.start()
+    try:
+        deadline = time.monotonic() + 120
+        while "graph discovered" not in log.getvalue() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        second = _spawn("flapping_sil.nodes.plant_node", path)
+        out, _ = second.communicate(timeout=60)
+        assert second.returncode == 2, out
+        assert "refusing to start: /imu already has a publisher, node /plant" in out, out
+        assert "Traceback" not in out
+    finally:
+        import subprocess
+
+        subprocess.run(["pkill", "-INT", "-f", f"flapping_sil.nodes.*{path}"], check=False)
+        first.join(timeout=60)
 
 
 def _spawn(module: str, scenario: Path, *params: str):

@@ -66,10 +66,20 @@ def node_command(module: str, scenario: Path, run: int, extra: Sequence[str],
             "-p", f"scenario:={scenario}", "-p", f"run:={run}", *extra]
 
 
-def _pump(proc: Proc, stream, sink) -> None:
+#: "[node] configuration error: ..." as run_node prints it (every node loads the same files).
+_CONFIG_ERROR = re.compile(r"^\[[^\]]+\] configuration error: (.*)$")
+
+
+def _pump(proc: Proc, stream, sink, seen_errors: set[str], lock: threading.Lock) -> None:
     for line in iter(stream.readline, ""):
-        sink.write(f"[{proc.name}] {line}")
-        sink.flush()
+        error = _CONFIG_ERROR.match(line.strip())
+        with lock:
+            if error and error.group(1) in seen_errors:
+                continue                       # the same configuration error, from another node
+            if error:
+                seen_errors.add(error.group(1))
+            sink.write(f"[{proc.name}] {line}")
+            sink.flush()
 
 
 def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | None = None,
@@ -82,7 +92,8 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
     docs/controller-interface.md); ``bag`` adds the logger, recording to that folder;
     ``namespace`` runs the whole graph in it (module docstring). A node that fails stops
     the flight at once — the logger too, unless ``keep_flying_unrecorded`` — and the exit
-    status is the plant's when it failed (3: its watchdog), else 1."""
+    status is the plant's when it failed (3: its watchdog), else the failed node's (2: a
+    configuration error), else 1."""
     ns_args = namespace_args(namespace)
     nodes = [(n, controller if n == "autopilot" and controller else m) for n, m in NODES]
     node_params = dict(node_params or {})
@@ -96,6 +107,8 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     procs: list[Proc] = []
+    seen_errors: set[str] = set()          # a configuration error is printed once, not once per node
+    lock = threading.Lock()
     for name, module in nodes:
         extra = list(ns_args)
         for assignment in node_params.get(name, []):
@@ -103,7 +116,7 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
         popen = subprocess.Popen(node_command(module, scenario.resolve(), run, extra, params_file), env=env, text=True,
                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
         proc = Proc(name, popen)
-        threading.Thread(target=_pump, args=(proc, popen.stdout, log), daemon=True).start()
+        threading.Thread(target=_pump, args=(proc, popen.stdout, log, seen_errors, lock), daemon=True).start()
         procs.append(proc)
     plant = procs[0]
     failure: Proc | None = None
@@ -129,25 +142,31 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
     except KeyboardInterrupt:
         log.write("[graph] interrupted: stopping the graph\n")
     finally:
-        _stop(procs, log)
+        # after a complete run, stragglers get time; after a failure, the flight stops now
+        _stop(procs, log, fast=failure is not None or plant.popen.returncode not in (0, None))
     codes = {p.name: p.popen.returncode for p in procs}
     bad = {n: c for n, c in codes.items() if c != 0 and not (c in (-signal.SIGINT, 130) and
                                                              next(p for p in procs if p.name == n).stopped_by_us)}
     for name, code in codes.items():
         log.write(f"[graph] {name}: exit {code}\n")
-    # the plant's own status when it failed (3: its watchdog ended the run), else 1
+    # the plant's own status when it failed (3: its watchdog ended the run), else the first
+    # failed node's (2: a configuration error), else 1 (a node killed by a signal)
     if bad.get("plant", 0) > 0:
         return bad["plant"]
+    if failure is not None and failure.popen.returncode > 0:
+        return failure.popen.returncode
     return 1 if bad else 0
 
 
-#: How long a flying node may take to stop on SIGINT before SIGTERM, then SIGKILL [s];
-#: the logger gets longer: it still writes what has arrived and closes the bag.
+#: How long a node may take to stop on SIGINT before SIGTERM, then SIGKILL [s]: after a
+#: failure the flight must stop at once (the logger still gets time to close its bag);
+#: after a complete run, a node still finishing on a loaded machine gets longer.
 STOP_WAIT_S = 0.8
 LOGGER_STOP_WAIT_S = 6.0
+COMPLETE_STOP_WAIT_S = 5.0
 
 
-def _stop(procs: list[Proc], log) -> None:
+def _stop(procs: list[Proc], log, fast: bool) -> None:
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
         alive = [p for p in procs if p.popen.poll() is None]
         if not alive:
@@ -160,11 +179,13 @@ def _stop(procs: list[Proc], log) -> None:
             except ProcessLookupError:
                 pass
         start = time.monotonic()
-        while any(p.popen.poll() is None and time.monotonic() - start < _stop_wait(p, sig) for p in alive):
+        while any(p.popen.poll() is None and time.monotonic() - start < _stop_wait(p, sig, fast) for p in alive):
             time.sleep(0.02)
 
 
-def _stop_wait(proc: Proc, sig: signal.Signals) -> float:
+def _stop_wait(proc: Proc, sig: signal.Signals, fast: bool) -> float:
     if sig == signal.SIGKILL:
         return 3.0
-    return LOGGER_STOP_WAIT_S if proc.name == "logger" and sig == signal.SIGINT else STOP_WAIT_S
+    if proc.name == "logger" and sig == signal.SIGINT:
+        return LOGGER_STOP_WAIT_S
+    return STOP_WAIT_S if fast else COMPLETE_STOP_WAIT_S

@@ -32,6 +32,11 @@ from flapping_sil.msg import ActuatorCommand
 from flapping_sil.nodes import common, convert
 
 
+#: Discovery time before tick 0 [s]: another graph's plant on the same names must be
+#: known by then to be refused (Fast DDS on one machine finds its peers in ~0.1-0.3 s).
+DISCOVERY_SETTLE_S = 0.5
+
+
 class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__("plant")
@@ -94,6 +99,7 @@ class PlantNode(Node):
         self.holding = False     # the watchdog is holding the last command
         self.started = False
         self.waiting_for = "the graph's first command"
+        self.created = time.perf_counter()
         self.start_timer = self.create_timer(0.02, self.on_start_check)
         self.create_timer(0.05, self.on_watchdog)
         self.create_timer(1.0, self.report_bad_commands)
@@ -112,6 +118,23 @@ class PlantNode(Node):
         nodes named in ``wait_for_nodes`` (a recorder that starts slower than the rest
         would otherwise join seconds late; transient-local QoS covers only whoever
         matches a little later)."""
+        if time.perf_counter() - self.created < DISCOVERY_SETTLE_S:
+            self.waiting_for = "discovery to settle"
+            return
+        other = self.other_publisher()
+        if other and not other[0]:
+            self.waiting_for = f"discovery to name the other publisher on {other[1]}"
+            return
+        if other:
+            message = (f"refusing to start: {other[1]} already has a publisher, node {other[0]} (another graph on "
+                       "the same names? give each run its own --namespace / namespace:=)")
+            self.report(DiagnosticStatus.ERROR, message)
+            self.get_logger().error(message)
+            self.start_timer.cancel()
+            common.flush(self.pub_diag)
+            self.exit_code = 2
+            self.finished = True
+            return
         missing = common.missing_nodes(self, self.wait_for_nodes)
         if missing:
             self.waiting_for = "node " + ", ".join(missing)
@@ -134,6 +157,22 @@ class PlantNode(Node):
             self.step(self.command)                 # tick 1 flies the held command
         if self.mode == "realtime":
             self.create_timer(self.plan.dt, self.on_realtime_tick)
+
+    def other_publisher(self) -> tuple[str, str] | None:
+        """(node, topic) of another node publishing one of this plant's topics, if any (node ""
+        while discovery has not named it yet): two lockstep graphs on the same names would each
+        fly the other's ticks."""
+        for pub in (self.pub_imu, self.pub_truth, self.pub_joints, self.pub_clock):
+            infos = self.get_publishers_info_by_topic(pub.topic_name)
+            if len(infos) < 2:                          # ours alone
+                continue
+            if any(i.node_name.startswith("_NODE_NAME_UNKNOWN") for i in infos):
+                return "", pub.topic_name              # discovery has not named them yet: ask again
+            # ours is among them, under the same name when the other graph's plant is a /plant too
+            names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
+            names.remove(self.get_fully_qualified_name())
+            return names[0], pub.topic_name
+        return None
 
     def publish_tick(self) -> None:
         k = self.side.k
