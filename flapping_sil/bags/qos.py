@@ -19,6 +19,7 @@ from typing import Any, Mapping, Sequence
 import yaml
 
 from flapping_sil.bags.reader import BagError
+from flapping_sil.bags.writer import INFINITE
 
 # rmw enum integers (rmw/types.h) and names, to names; "default" = rmw's SYSTEM_DEFAULT.
 _HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}
@@ -29,7 +30,7 @@ _LIVELINESS = {0: "system_default", 1: "automatic", 2: "manual_by_node", 3: "man
 _POLICIES = {"history": _HISTORY, "reliability": _RELIABILITY, "durability": _DURABILITY,
              "liveliness": _LIVELINESS}
 _DURATIONS = ("deadline", "lifespan", "liveliness_lease_duration")
-_INFINITE = {(9223372036, 854775807), (2147483647, 4294967295)}
+_INFINITE = {(INFINITE["sec"], INFINITE["nsec"]), (2147483647, 4294967295)}   # rmw's, and the 32-bit form
 DEFAULT_DEPTH = 10          # rmw_qos_profile_default's, for a history whose depth was not seen
 
 

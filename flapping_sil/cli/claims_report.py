@@ -120,7 +120,8 @@ def claims_sections(figures: Path, figures_rel: str, repeats: int | None = None)
           "in NRMSE θ.", ""]
     L += ["## Other readings we had to infer", "",
           "Each reading flown against every claim, c_corr identified afresh on "
-          f"{READING_GRID[0]:g}…{READING_GRID[-1]:g} s/m ({len(READING_GRID)} values). The gains' units need no "
+          f"{READING_GRID[0]:g}…{READING_GRID[-1]:g} s/m ({len(READING_GRID)} values; the shipped row: the "
+          "calibration above). The gains' units need no "
           "reading of their own: K_P is rad per rad (= ° per °) and K_D seconds in either unit system; what couples "
           "them to the airframe's integer gains is the ±9600 pprz ↔ ±18° servo range, the first rows. (The "
           "variant with the integer gains kept and a wider range, i.e. SI gains scaled by range/18°, is not flown.)",
@@ -128,8 +129,10 @@ def claims_sections(figures: Path, figures_rel: str, repeats: int | None = None)
           "|---|---|---|---|"]
     readings = []
     for name, plant, autopilot in READINGS:
-        at = check(Flights(shipped, plant, repeats, autopilot_overrides=autopilot))
-        rcal = calibrate(READING_GRID, shipped, repeats, plant, autopilot)
+        # the shipped reading is the one checked and calibrated above
+        shipped_row = not plant and not autopilot
+        at = ours if shipped_row else check(Flights(shipped, plant, repeats, autopilot_overrides=autopilot))
+        rcal = cal if shipped_row else calibrate(READING_GRID, shipped, repeats, plant, autopilot)
         fails = [v.claim.id for v in at if not v.passed]
         readings.append({"reading": name, "passed": sum(v.passed for v in at), "failing": fails,
                          "admissible": rcal.admissible, "best": rcal.best})
@@ -156,10 +159,9 @@ def claims_sections(figures: Path, figures_rel: str, repeats: int | None = None)
             L.append(f"| {f:.1f} | {sp} | {cells[0]} | {cells[1]} |")
     step_speed = {sp: max(float(np.max(np.hypot(t["u"], t["w"])[t.k0:t.k1])) for t in flights.trials(name))
                   for sp, name in STEP_SCENARIOS.items()}
-    flown = {}
-    for model in ("linear", "quasi_steady"):
-        (v,) = check(Flights(shipped, {"drag_model": model}, repeats), ["fast_forward_kd_2p5x_stable"])
-        flown[model] = v.shown
+    flown = {"linear": next(v.shown for v in ours if v.claim.id == "fast_forward_kd_2p5x_stable")}
+    (v,) = check(Flights(shipped, {"drag_model": "quasi_steady"}, repeats), ["fast_forward_kd_2p5x_stable"])
+    flown["quasi_steady"] = v.shown
     L += ["", "The 70° flight at 22 Hz with 2.5 × K_D as flown in the batch engine (8-12 s into the hold): "
           f"linear drag: {flown['linear']}; quasi-steady: {flown['quasi_steady']}. The robot flew 6.7 m/s at "
           "θ_ss ≈ 70° (§4.6). The quasi-steady drag brings the speed close to the flown one (the linear model's "
