@@ -144,13 +144,28 @@ def record_setter(record_fields: dict[str, tuple[Any, dataclasses.Field]],
     return callback
 
 
-def flush(*publishers, timeout_s: float = 5.0) -> None:
-    """Block until reliable subscribers have acknowledged everything published, so a
-    node that is done does not take its last messages with it."""
+def flush(*publishers, timeout_s: float = 5.0) -> bool:
+    """Wait until reliable subscribers have acknowledged everything published, so a node
+    that is done does not take its last messages with it; True if they all did.
+
+    One deadline for all publishers, waited for in short slices: the wait is in the
+    middleware, where no signal handler runs, so a SIGINT during it must not wait for the
+    whole timeout (seen in CI: a node stuck there outlived SIGINT and SIGTERM)."""
+    import time
+
+    import rclpy
     from rclpy.duration import Duration
 
+    deadline = time.monotonic() + timeout_s
     for pub in publishers:
-        pub.wait_for_all_acked(Duration(seconds=timeout_s))
+        while not pub.wait_for_all_acked(Duration(seconds=FLUSH_SLICE_S)):
+            if time.monotonic() >= deadline or not rclpy.ok():
+                return False
+    return True
+
+
+#: Slice of :func:`flush`'s wait [s]: how long a stop request may wait for the middleware.
+FLUSH_SLICE_S = 0.05
 
 
 def declare_wait_for_nodes(node: Node) -> list[str]:
@@ -253,6 +268,11 @@ def run_node(factory: Callable[[], Node]) -> int:
         print(f"[{name}] stopped while publishing ({exc})", file=sys.stderr)
         code = getattr(node, "exit_code", 0) if node is not None else 0
     finally:
+        close_outputs = getattr(node, "close_outputs", None)
+        if close_outputs is not None:          # a bag is finished however long it takes
+            close_outputs()
+            code = code or getattr(node, "exit_code", 0)
+        _exit_if_teardown_hangs(name, 1 if sys.exc_info()[0] is not None else code)
         if executor is not None:
             executor.shutdown()   # now, not in __del__ after the context is gone (a traceback)
         if node is not None:
@@ -260,3 +280,26 @@ def run_node(factory: Callable[[], Node]) -> int:
         if rclpy.ok():
             rclpy.try_shutdown()
     return code
+
+
+#: How long a node's middleware teardown may take before the process exits without it [s].
+TEARDOWN_LIMIT_S = 3.0
+
+
+def _exit_if_teardown_hangs(name: str, code: int) -> None:
+    """Exit with ``code`` if the teardown that follows does not end within TEARDOWN_LIMIT_S.
+    Its work is done and its messages flushed: a middleware that hangs while destroying
+    the node (seen in CI: a finished node outlived SIGINT and SIGTERM, was killed, and a
+    complete run counted as failed) must not turn that into a failure."""
+    import os
+    import threading
+
+    def abandon() -> None:
+        print(f"[{name}] middleware teardown still running after {TEARDOWN_LIMIT_S:g} s: exiting without it",
+              file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(code)
+
+    timer = threading.Timer(TEARDOWN_LIMIT_S, abandon)
+    timer.daemon = True
+    timer.start()

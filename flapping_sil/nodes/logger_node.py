@@ -405,10 +405,14 @@ class LoggerNode(Node):
         """Messages per topic in the bag (the writer's count: after a failed write, those in the file)."""
         return ", ".join(f"{t} {n}" for t, n in self.in_bag.items()) or "no messages"
 
-    def destroy_node(self) -> None:
+    def close_outputs(self) -> None:
+        """Finish the bag; run_node calls this before the (time-limited) middleware teardown."""
         if self.writer is not None:
             with _signals_held():
                 self._close()
+
+    def destroy_node(self) -> None:
+        self.close_outputs()
         super().destroy_node()
 
     def _close(self) -> None:
