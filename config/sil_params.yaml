@@ -2,16 +2,22 @@
 # given on the command line / launch arguments. Everything here can be set at start-up
 # with -p; while running (`ros2 param set`) only those marked "live" change anything —
 # the others are read-only and a set is refused, never accepted and ignored.
-plant:
+# Sections are /**/<node>, so a graph in any namespace (/nimble1/plant ...) gets them.
+/**:
   ros__parameters:
-    mode: lockstep              # lockstep | realtime (read-only)
+    # lockstep | realtime (read-only). The whole graph's: every node's QoS depends on it, and in
+    # lockstep every node but the plant (which owns /clock) and the logger runs on sim time.
+    mode: lockstep
+/**/plant:
+  ros__parameters:
     watchdog_timeout_s: 2.0     # silence of the controller before the watchdog acts (live)
     startup_timeout_s: 120.0    # first command (node start-up, numba compilation) (read-only)
     watchdog_action: stop       # stop (exit code 3) | hold (keep the last command) (read-only)
+    controller_node: ""         # the node whose commands fly; "": the one publishing them at start (read-only)
     bad_command_error_fraction: 0.1   # share of bad commands in a 1 s report that makes it an ERROR (read-only)
     command_delay_ticks: -1     # -1: the scenario's engine.command_delay_ticks; 1: pipelined, one tick late (read-only)
     # wait_for_nodes: [logger]  # first messages wait for these (run --bag / bag:= set it for all four nodes)
-autopilot:
+/**/autopilot:
   ros__parameters:
     command_delay_ticks: -1
     pd.kp: 0.511                # live, as every autopilot gain (pd.*, reference.*, command_filter.*)

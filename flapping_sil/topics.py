@@ -8,6 +8,8 @@ offline bags hold. The nodes use the robot topics relative (:func:`relative`), s
 ``/clock`` and ``/diagnostics`` stay global, as ROS expects (a namespaced lockstep run
 remaps its ``/clock`` into its namespace: docs/architecture.md)."""
 
+from dataclasses import dataclass
+
 TOPIC_CLOCK = "/clock"
 TOPIC_IMU = "/imu"
 TOPIC_GROUND_TRUTH = "/ground_truth"
@@ -39,3 +41,48 @@ def in_namespace(topic: str, namespace: str) -> str:
 #: oldest sample when a slow reader (the recorder, on a busy machine) has not acknowledged
 #: it yet, so this many ticks (8 s at 512 Hz) of lag are allowed before anything is lost.
 LAG_TICKS = 4096
+
+
+# -- QoS, chosen per topic and mode (docs/architecture.md, "QoS"); nodes/common.py turns
+# these into rclpy profiles, the offline bag writers record them as offered.
+MODES = ("lockstep", "realtime")
+
+
+@dataclass(frozen=True)
+class TopicQos:
+    """A topic's QoS by rosbag2's policy names (keep_last history of ``depth``)."""
+
+    reliability: str          # reliable | best_effort
+    durability: str           # transient_local | volatile
+    depth: int
+    why: str
+
+
+# Lockstep: every message matters and each tick waits for it, so reliable; transient local
+# so a node that matches a moment late still gets the first ticks (they key everything by
+# tick and ignore what they had); LAG_TICKS deep so a reader the middleware has to resend
+# to (the recorder on a loaded machine) loses nothing within 8 s of lag.
+_LOCKSTEP = TopicQos("reliable", "transient_local", LAG_TICKS,
+                     "each tick waits for it; late joiners get the first ticks; 8 s of recorder lag lose nothing")
+# Real time: a robot's own links. The mocap stream comes over a radio link that drops
+# packets: sensor-data QoS (best effort, the latest few), which the autopilot tolerates.
+# On-board signals and the simulator's own truth are reliable, volatile and shallow: a
+# late subscriber gets what comes next, as from a running robot.
+_REALTIME_LOSSY = TopicQos("best_effort", "volatile", 5, "a radio link: lossy, only the latest matters (sensor data)")
+_REALTIME_LINK = TopicQos("reliable", "volatile", LAG_TICKS,
+                          "on-board or simulator link: nothing lost (8 s of reader lag), no history for late joiners")
+DIAGNOSTICS_QOS = TopicQos("reliable", "transient_local", 10,
+                           "a monitor that matches late still gets the last reports (a start-up failure)")
+
+TOPIC_QOS: dict[str, dict[str, TopicQos]] = {
+    "lockstep": {**{t: _LOCKSTEP for t in (TOPIC_CLOCK, *ROBOT_TOPICS)}, TOPIC_DIAGNOSTICS: DIAGNOSTICS_QOS},
+    "realtime": {**{t: _REALTIME_LINK for t in (TOPIC_CLOCK, *ROBOT_TOPICS)}, TOPIC_MOCAP: _REALTIME_LOSSY,
+                 TOPIC_DIAGNOSTICS: DIAGNOSTICS_QOS},
+}
+
+
+def topic_qos(topic: str, mode: str) -> TopicQos:
+    """The QoS the SIL's nodes use for ``topic`` (as it resolves in the root namespace) in ``mode``."""
+    if mode not in TOPIC_QOS:
+        raise ValueError(f"mode {mode!r} is not one of {', '.join(MODES)}")
+    return TOPIC_QOS[mode][topic]

@@ -146,7 +146,7 @@ def test_subset_decimation_and_zstd(flown, tmp_path):
 
 def test_topic_names_types_and_qos_match_the_node_graph():
     pytest.importorskip("rclpy")
-    from rclpy.qos import DurabilityPolicy
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
     from flapping_sil import topics
     from flapping_sil.bags import export
@@ -158,10 +158,11 @@ def test_topic_names_types_and_qos_match_the_node_graph():
     for name in ("CLOCK", "IMU", "GROUND_TRUTH", "ACTUATOR_STATE", "SETPOINT", "COMMAND", "STATUS"):
         # the names a graph in the root namespace records (the nodes use them relative)
         assert getattr(export, f"TOPIC_{name}") == topics.in_namespace("/" + getattr(common, f"TOPIC_{name}").lstrip("/"), "/")
-    assert export._LOCKSTEP_QOS["depth"] == common.LOCKSTEP_QOS.depth
-    assert (export._LOCKSTEP_QOS["durability"] == "transient_local") == \
-        (common.LOCKSTEP_QOS.durability == DurabilityPolicy.TRANSIENT_LOCAL)
-    assert common.CLOCK_QOS == common.LOCKSTEP_QOS
+    for topic in TOPIC_TYPES:          # offered as the lockstep nodes offer it
+        offered, ours = export._offered(topic), common.topic_qos(topic, "lockstep")
+        assert offered["depth"] == ours.depth
+        assert (offered["durability"] == "transient_local") == (ours.durability == DurabilityPolicy.TRANSIENT_LOCAL)
+        assert (offered["reliability"] == "reliable") == (ours.reliability == ReliabilityPolicy.RELIABLE)
 
 
 def test_messages_equal_what_the_nodes_publish(flown, tmp_path):

@@ -291,12 +291,12 @@ def _wait(future, node, timeout=30.0):
 
 
 @contextlib.contextmanager
-def _parameters_of(module: str, path: Path, node_name: str, timeout_s: float = 60.0):
+def _parameters_of(module: str, path: Path, node_name: str, *params: str, timeout_s: float = 60.0):
     """Run ``module`` alone and talk to its parameter services: yields (set one, get, output),
     where set one returns the SetParametersResult and output gets the node's log at the end."""
     from rclpy.parameter_client import AsyncParameterClient
 
-    proc = _spawn(module, path)
+    proc = _spawn(module, path, *params)
     rclpy.init()
     node = rclpy.create_node("param_test")
     output: list[str] = []
@@ -357,14 +357,15 @@ def test_scheduled_pd_refuses_the_gain_its_schedule_owns_and_takes_a_new_schedul
     assert "K_D schedule now [0.08" in output[0] and "Traceback" not in output[0], output[0]
 
 
-def _fly_plant_with(path: Path, command_of_tick) -> tuple[list[int], list, str, float]:
+def _fly_plant_with(path: Path, command_of_tick, intruder=None) -> tuple[list[int], list, str, float]:
     """Fly the plant node alone, this process as its controller sending
-    ``command_of_tick(k)`` for every tick; returns the IMU ticks seen, the diagnostics,
-    the plant's output and the flight's wall time."""
+    ``command_of_tick(k)`` for every tick (and, with ``intruder``, a second node sending
+    ``intruder(k)`` just before); returns the IMU ticks seen, the diagnostics, the plant's
+    output and the flight's wall time."""
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import Imu
 
-    proc = _spawn("flapping_sil.nodes.plant_node", path)
+    proc = _spawn("flapping_sil.nodes.plant_node", path, *(["controller_node:=fake_controller"] if intruder else []))
     rclpy.init()
     node = rclpy.create_node("fake_controller")
     diagnostics, imu_ticks = [], []
@@ -376,11 +377,16 @@ def _fly_plant_with(path: Path, command_of_tick) -> tuple[list[int], list, str, 
                                      common.LOCKSTEP_QOS)
         node.create_subscription(Odometry, topics.TOPIC_GROUND_TRUTH, lambda m: None, common.LOCKSTEP_QOS)
         node.create_subscription(DiagnosticArray, topics.TOPIC_DIAGNOSTICS, diagnostics.append, 10)
+        other = rclpy.create_node("intruder") if intruder else None
+        other_pub = other.create_publisher(ActuatorCommand, topics.TOPIC_COMMAND, common.LOCKSTEP_QOS) if other else None
         sent, started = -1, time.monotonic()
         while proc.poll() is None and time.monotonic() - started < 120:
             rclpy.spin_once(node, timeout_sec=0.01)
             newest = max(set(imu_ticks), default=-1)
             if newest > sent:
+                if other_pub is not None:
+                    other_pub.publish(ActuatorCommand(tick=newest, **intruder(newest)))
+                    time.sleep(0.002)            # the intruder's command arrives first
                 pub.publish(ActuatorCommand(tick=newest, **command_of_tick(newest)))
                 sent = newest
         wall = time.monotonic() - started
@@ -412,6 +418,52 @@ def test_plant_rejects_non_finite_commands_and_reports_them(tmp_path):
     assert "2 non-finite" in reports[0].message and "1 outside the actuator range" in reports[0].message
     assert reports[0].name == "/plant"
     assert "2 commands rejected, 1 clipped" in out and "Traceback" not in out
+
+
+def test_commands_from_another_node_than_the_controller_are_refused_and_reported(tmp_path):
+    """In lockstep only the controller flies the robot: the intruder's commands (NaN, sent
+    first for every tick) are refused by its publisher's GID, counted and reported once a
+    second naming the node; the controller's commands fly every tick."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    path = short_scenario(tmp_path, duration=0.5)
+    n = load_scenario(path).n_ticks
+    good = {"dihedral": 0.0, "frequency_left": 16.6, "frequency_right": 16.6}
+    imu_ticks, diagnostics, out, _ = _fly_plant_with(
+        path, lambda k: good, intruder=lambda k: {**good, "dihedral": float("nan")})
+    assert sorted(set(imu_ticks)) == list(range(n))
+    assert "0 commands rejected" in out, out[-2000:]          # no NaN got through to the model
+    assert "controller /fake_controller" in out
+    reports = [s for d in diagnostics for s in d.status if "/intruder" in s.message]
+    assert reports and all("refused" in r.message and "not the controller /fake_controller" in r.message
+                           for r in reports), [r.message for r in reports]
+    assert all(r.level == DiagnosticStatus.ERROR for r in reports)    # every tick: past the 10 %
+    refused = sum(int(next(v.value for v in r.values if v.key == "foreign_since_last")) for r in reports)
+    assert 0.9 * n <= refused <= n
+
+
+def test_two_command_publishers_and_no_controller_named_is_a_configuration_error(tmp_path):
+    from sensor_msgs.msg import Imu
+
+    proc = _spawn("flapping_sil.nodes.plant_node", short_scenario(tmp_path, duration=0.5))
+    rclpy.init()
+    nodes = [rclpy.create_node(name) for name in ("controller_a", "controller_b")]
+    try:
+        for node in nodes:
+            node.create_publisher(ActuatorCommand, topics.TOPIC_COMMAND, common.LOCKSTEP_QOS)
+            node.create_subscription(Imu, topics.TOPIC_IMU, lambda m: None, common.LOCKSTEP_QOS)
+        nodes[0].create_subscription(Odometry, topics.TOPIC_GROUND_TRUTH, lambda m: None, common.LOCKSTEP_QOS)
+        deadline = time.monotonic() + 90
+        while proc.poll() is None and time.monotonic() < deadline:
+            rclpy.spin_once(nodes[0], timeout_sec=0.05)
+        code = proc.wait(timeout=30)
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.shutdown()
+        out = _stop(proc) if proc.poll() is None else proc.stdout.read()
+    assert code == 2, out[-2000:]
+    assert "/controller_a, /controller_b" in out and "controller_node" in out and "Traceback" not in out
 
 
 def test_a_flood_of_bad_commands_is_reported_once_a_second_as_an_error(tmp_path):
@@ -459,10 +511,11 @@ def test_realtime_watchdog_ends_the_run_when_the_controller_goes_silent(tmp_path
     rclpy.init()
     node = rclpy.create_node("silent_controller")
     try:
-        pub = node.create_publisher(ActuatorCommand, topics.TOPIC_COMMAND, common.LOCKSTEP_QOS)
+        pub = node.create_publisher(ActuatorCommand, topics.TOPIC_COMMAND, common.topic_qos(topics.TOPIC_COMMAND, "realtime"))
         for _ in range(2):
-            node.create_subscription(Imu, topics.TOPIC_IMU, lambda m: None, common.LOCKSTEP_QOS)
-        node.create_subscription(Odometry, topics.TOPIC_GROUND_TRUTH, lambda m: None, common.LOCKSTEP_QOS)
+            node.create_subscription(Imu, topics.TOPIC_IMU, lambda m: None, common.topic_qos(topics.TOPIC_IMU, "realtime"))
+        node.create_subscription(Odometry, topics.TOPIC_GROUND_TRUTH, lambda m: None,
+                                 common.topic_qos(topics.TOPIC_GROUND_TRUTH, "realtime"))
         answered = 0
         deadline = time.monotonic() + 90
         while proc.poll() is None and time.monotonic() < deadline:
@@ -482,7 +535,7 @@ def test_realtime_watchdog_ends_the_run_when_the_controller_goes_silent(tmp_path
 def test_realtime_mode_is_paced_by_the_wall_clock(tmp_path):
     path = short_scenario(tmp_path, duration=0.5)
     log = io.StringIO()
-    assert run_graph(path, 0, node_params={"plant": ["mode:=realtime"]}, log=log) == 0, log.getvalue()
+    assert run_graph(path, 0, mode="realtime", log=log) == 0, log.getvalue()
     import re
 
     match = re.search(r"run complete: (\d+) ticks, ([0-9.]+) s simulated in ([0-9.]+) s .* (\d+) overruns",
@@ -557,3 +610,107 @@ def test_a_bad_namespace_is_refused_before_anything_starts():
     for bad in ("/1robot", "/a b", "/a//b", "/a-b"):
         with pytest.raises(NamespaceError, match="not valid"):
             normalise_namespace(bad)
+
+
+# -- time and QoS (docs/architecture.md, "Time" and "QoS") ---------------------------------
+@pytest.mark.parametrize("module, name, params, expected", [
+    ("flapping_sil.nodes.autopilot_node", "autopilot", (), True),
+    ("flapping_sil.nodes.mocap_node", "mocap", (), True),
+    ("flapping_sil.nodes.pilot_node", "pilot", (), True),
+    ("flapping_sil.nodes.plant_node", "plant", (), False),              # it owns /clock
+    ("flapping_sil.nodes.autopilot_node", "autopilot", ("mode:=realtime",), False),
+    ("flapping_sil.nodes.autopilot_node", "autopilot", ("use_sim_time:=false",), False),   # a user's choice stands
+])
+def test_lockstep_nodes_run_on_the_plants_sim_time(tmp_path, module, name, params, expected):
+    with _parameters_of(module, short_scenario(tmp_path), name, *params) as (_, get, output):
+        assert get(["use_sim_time"])[0].bool_value is expected
+    assert "Traceback" not in output[0], output[0]
+
+
+def test_the_qos_table_in_the_docs_is_the_one_the_nodes_use():
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    rows = {}
+    for line in text.splitlines():
+        cells = [c.strip(" `") for c in line.strip().strip("|").split("|")]
+        if len(cells) == 3 and cells[0].startswith("/") and cells[0] in topics.TOPIC_QOS["lockstep"]:
+            rows[cells[0]] = cells[1:]
+    assert set(rows) == set(topics.TOPIC_QOS["lockstep"]), sorted(rows)
+    for topic, (lockstep, realtime) in rows.items():
+        for mode, cell in (("lockstep", lockstep), ("realtime", realtime)):
+            q = topics.topic_qos(topic, mode)
+            assert cell.startswith(f"{q.reliability}, {q.durability}, depth {q.depth}"), (topic, mode, cell)
+
+
+def test_a_default_qos_subscriber_gets_the_realtime_imu(tmp_path):
+    """Real time offers volatile streams: rclpy's default profile (reliable, volatile, 10)
+    matches /imu and gets it; the mocap stream is best effort (sensor data) and a sensor-data
+    subscriber gets it."""
+    from rclpy.qos import QoSProfile, qos_profile_sensor_data
+    from sensor_msgs.msg import Imu
+
+    imu_ticks, mocap = [], []
+    rclpy.init()
+    node = rclpy.create_node("default_qos_listener")
+    node.create_subscription(Imu, topics.TOPIC_IMU, lambda m: imu_ticks.append(common.tick_of_stamp(
+        m.header.stamp, 1 / 512)), QoSProfile(depth=10))
+    node.create_subscription(Odometry, topics.TOPIC_MOCAP, mocap.append, qos_profile_sensor_data)
+    executor = rclpy.executors.SingleThreadedExecutor()
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    log = io.StringIO()
+    try:
+        code = run_graph(short_scenario(tmp_path, duration=1.0), 0, mode="realtime", log=log)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown()
+    assert code == 0, log.getvalue()[-2000:]
+    # from the first ticks on (a reader slower than 512 Hz loses some from its depth-10 queue)
+    assert imu_ticks and min(imu_ticks) < 50 and len(imu_ticks) >= 100, (len(imu_ticks), imu_ticks[:5])
+    assert mocap
+
+
+def test_in_real_time_the_autopilot_goes_on_without_lost_mocap_samples(tmp_path):
+    """A tick's mocap samples announced but never received (best effort) do not hold the
+    real-time autopilot; in lockstep nothing is lost and it waits for every one."""
+    from flapping_sil.nodes.autopilot_node import AutopilotNode
+
+    path = short_scenario(tmp_path)
+    for mode, expected in (("realtime", True), ("lockstep", False)):
+        rclpy.init(args=["--ros-args", "-p", f"scenario:={path}", "-p", f"mode:={mode}"])
+        try:
+            node = AutopilotNode()
+            node.imu[0] = np.zeros(6)
+            node.setpoints[0] = {"pitch_sp": 0.0, "dihedral_sp": 0.0, "freq_sp": 0.0, "mode": 0.0}
+            node.mocap_totals[0] = 1                  # the mocap sent one sample; none arrived
+            assert node.ready(0) is expected, mode
+            node.destroy_node()
+        finally:
+            rclpy.shutdown()
+
+
+def test_a_node_that_cannot_start_says_why_on_diagnostics(tmp_path):
+    """A configuration error ends the node with exit 2 and one console line, and a monitor
+    on /diagnostics reads the same reason as an ERROR named after the node."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    reports = []
+    rclpy.init()
+    node = rclpy.create_node("diagnostics_monitor")
+    node.create_subscription(DiagnosticArray, topics.TOPIC_DIAGNOSTICS, reports.append, common.DIAGNOSTICS_QOS)
+    try:
+        time.sleep(0.5)                           # the monitor is there before the node
+        proc = _spawn("flapping_sil.nodes.plant_node", short_scenario(tmp_path), "watchdog_action:=warp")
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (proc.poll() is not None and reports):
+            rclpy.spin_once(node, timeout_sec=0.05)
+        code = proc.wait(timeout=30)
+        out = proc.stdout.read()
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+    assert code == 2 and out.count("configuration error") == 1, out
+    statuses = [s for r in reports for s in r.status]
+    assert [s.name for s in statuses] == ["/plant"], statuses
+    assert statuses[0].level == DiagnosticStatus.ERROR and "watchdog_action" in statuses[0].message

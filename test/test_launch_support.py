@@ -199,9 +199,11 @@ def test_with_a_bag_every_node_waits_for_the_logger_and_the_logger_gets_the_bag(
 
 def test_a_namespaced_graph_keeps_the_params_files_plain_sections_and_its_own_clock(tmp_path):
     config = resolve(tmp_path, namespace="/nimble1")
-    plant = support.node_parameters(config, "plant")[1]
-    autopilot = support.node_parameters(config, "autopilot")[1]
-    assert plant["watchdog_timeout_s"] == 2.0 and plant["mode"] == "lockstep"       # sil_params.yaml's plant:
+    _, shipped = support.load_params_file(str(config.params_file), tmp_path)
+    # sil_params.yaml's sections are /**/<node>: rcl applies them in any namespace itself
+    plant = {**support.params_for(shipped, "plant", "/nimble1"), **support.node_parameters(config, "plant")[1]}
+    autopilot = support.params_for(shipped, "autopilot", "/nimble1")
+    assert plant["watchdog_timeout_s"] == 2.0 and plant["mode"] == "lockstep"
     assert autopilot["pd.kp"] == 0.511 and autopilot["pd.kd"] == 0.0654
     assert support.node_parameters(config, "pilot")[1] == {"scenario": str(config.scenario), "run": 0, "mode": "lockstep"}
     assert support.remappings("/nimble1") == [("/clock", "/nimble1/clock")]

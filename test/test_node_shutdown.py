@@ -158,3 +158,36 @@ def test_outputs_are_closed_however_long_it_takes_before_the_time_limited_teardo
     assert "closed" in done.stdout, done.stderr
     assert "middleware teardown still running" not in done.stderr
     assert done.returncode == 5, done.stderr          # the code closing set
+
+
+SLOW_TEARDOWN = textwrap.dedent("""
+    import sys, time
+    from rclpy.node import Node
+    from flapping_sil.nodes import common
+
+    class Flying(Node):
+        def __init__(self):
+            super().__init__("flying")
+            print("spinning", flush=True)
+
+        def destroy_node(self):
+            print("tearing down", flush=True)
+            time.sleep(1.5)
+            super().destroy_node()
+
+    sys.exit(common.run_node(Flying))
+""")
+
+
+def test_a_second_sigint_during_teardown_is_no_traceback() -> None:
+    """ros2 launch sends SIGINT, then another: the second must not break the teardown."""
+    proc = subprocess.Popen([sys.executable, "-c", SLOW_TEARDOWN], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    assert proc.stdout.readline().strip() == "spinning"
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    assert proc.stdout.readline().strip() == "tearing down"
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err, err

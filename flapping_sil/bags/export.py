@@ -26,8 +26,8 @@ from flapping_sil.bags import cdr
 from flapping_sil.bags.writer import BagWriter, qos_profile
 from flapping_sil.engine.results import Results
 from flapping_sil.frames import pitch_to_quaternion
-from flapping_sil.topics import (LAG_TICKS, TOPIC_ACTUATOR_STATE, TOPIC_CLOCK, TOPIC_COMMAND, TOPIC_GROUND_TRUTH,
-                                 TOPIC_IMU, TOPIC_SETPOINT, TOPIC_STATUS)
+from flapping_sil.topics import (TOPIC_ACTUATOR_STATE, TOPIC_CLOCK, TOPIC_COMMAND, TOPIC_GROUND_TRUTH,
+                                 TOPIC_IMU, TOPIC_SETPOINT, TOPIC_STATUS, topic_qos)
 
 if TYPE_CHECKING:
     from flapping_sil.engine.batch import RunSpec
@@ -43,9 +43,11 @@ TOPIC_TYPES: dict[str, str] = {
 }
 ALL_TOPICS = tuple(TOPIC_TYPES)
 
-# Offered QoS as the logger records it: the lockstep topics and /clock are reliable,
-# transient local and LAG_TICKS deep (common.LOCKSTEP_QOS, common.CLOCK_QOS).
-_LOCKSTEP_QOS = qos_profile(depth=LAG_TICKS, durability="transient_local")
+# Offered QoS as the logger records it: the lockstep graph's (topics.TOPIC_QOS), whose
+# flight the batch engine's equals.
+def _offered(topic: str) -> dict:
+    spec = topic_qos(topic, "lockstep")
+    return qos_profile(depth=spec.depth, reliability=spec.reliability, durability=spec.durability)
 
 # Frames as in flapping_sil/nodes/convert.py.
 WORLD_FRAME = "odom"
@@ -152,7 +154,7 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
                        custom_data=custom)
     try:
         for topic in topics:
-            writer.add_topic(topic, TOPIC_TYPES[topic], [_LOCKSTEP_QOS])
+            writer.add_topic(topic, TOPIC_TYPES[topic], [_offered(topic)])
         makers = [(topic, _MAKERS[topic]) for topic in ALL_TOPICS if topic in topics]  # the graph's order
         for i, (ns, tick) in enumerate(zip(stamps, ticks)):
             stamp = cdr.stamp(ns)

@@ -3,7 +3,9 @@
 What ``ros2 launch flapping_sil sil.launch.py`` does, for machines without ros2 launch:
 one process per node, each given the same scenario and run; logs are prefixed with the
 node's name; the run ends when the plant does (its last tick, or its watchdog); then
-any node still running gets SIGINT, and SIGTERM/SIGKILL if it does not stop in time.
+any node still running gets SIGTERM (rclpy shuts a node down on it as on SIGINT, and a
+node still importing ends without a KeyboardInterrupt traceback), then SIGINT and SIGKILL
+if it does not stop in time.
 The exit status is non-zero if any node failed.
 
 With ``namespace`` every node runs in it (``-r __ns:=NS``): the robot topics move with it
@@ -23,6 +25,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
+
+from flapping_sil.topics import MODES
 
 # (name, module run with python -m); the plant comes first: the run ends with it.
 NODES = (("plant", "flapping_sil.nodes.plant_node"), ("mocap", "flapping_sil.nodes.mocap_node"),
@@ -85,16 +89,25 @@ def _pump(proc: Proc, stream, sink, seen_errors: set[str], lock: threading.Lock)
 def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | None = None,
               controller: str | None = None, params_file: Path | None = None, bag: Path | None = None,
               grace_s: float = 10.0, log=sys.stdout, namespace: str = "/",
-              keep_flying_unrecorded: bool = False) -> int:
+              keep_flying_unrecorded: bool = False, mode: str | None = None) -> int:
     """Run one scenario run through the node graph; return the graph's exit status.
 
     ``controller`` replaces the autopilot by another module (same topic contract,
     docs/controller-interface.md); ``bag`` adds the logger, recording to that folder;
-    ``namespace`` runs the whole graph in it (module docstring). A node that fails stops
+    ``namespace`` runs the whole graph in it (module docstring); ``mode`` (lockstep or
+    realtime; None: the params file's, else lockstep) is set on every node, whose QoS and
+    clock depend on it. A node that fails stops
     the flight at once — the logger too, unless ``keep_flying_unrecorded`` — and the exit
     status is the plant's when it failed (3: its watchdog), else the failed node's (2: a
     configuration error), else 1."""
     ns_args = namespace_args(namespace)
+    if mode is not None and mode not in MODES:
+        raise ValueError(f"mode {mode!r} is not one of {', '.join(MODES)}")
+    for name, assignments in (node_params or {}).items():
+        if any(a.split(":=", 1)[0] == "mode" for a in assignments):
+            # one node in real time and the rest in lockstep would not even match QoS
+            raise ValueError(f"mode is the whole graph's: set it with --mode (run_graph(mode=...)), not as {name}:mode:=...")
+    mode_args = [] if mode is None else ["-p", f"mode:={mode}"]
     nodes = [(n, controller if n == "autopilot" and controller else m) for n, m in NODES]
     node_params = dict(node_params or {})
     if bag is not None:
@@ -110,7 +123,7 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
     seen_errors: set[str] = set()          # a configuration error is printed once, not once per node
     lock = threading.Lock()
     for name, module in nodes:
-        extra = list(ns_args)
+        extra = [*ns_args, *mode_args]
         for assignment in node_params.get(name, []):
             extra += ["-p", assignment]
         popen = subprocess.Popen(node_command(module, scenario.resolve(), run, extra, params_file), env=env, text=True,
@@ -145,7 +158,7 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
         # after a complete run, stragglers get time; after a failure, the flight stops now
         _stop(procs, log, fast=failure is not None or plant.popen.returncode not in (0, None))
     codes = {p.name: p.popen.returncode for p in procs}
-    bad = {n: c for n, c in codes.items() if c != 0 and not (c in (-signal.SIGINT, 130) and
+    bad = {n: c for n, c in codes.items() if c != 0 and not (c in _STOPPED_CODES and
                                                              next(p for p in procs if p.name == n).stopped_by_us)}
     for name, code in codes.items():
         log.write(f"[graph] {name}: exit {code}\n")
@@ -158,7 +171,9 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
     return 1 if bad else 0
 
 
-#: How long a node may take to stop on SIGINT before SIGTERM, then SIGKILL [s]: after a
+#: Exit statuses of a node that our stop signal ended (by the signal, or 128 + it).
+_STOPPED_CODES = (-signal.SIGTERM, 128 + signal.SIGTERM, -signal.SIGINT, 128 + signal.SIGINT)
+#: How long a node may take to stop on SIGTERM before SIGINT, then SIGKILL [s]: after a
 #: failure the flight must stop at once (the logger still gets time to close its bag);
 #: after a complete run, a node still finishing on a loaded machine gets longer.
 STOP_WAIT_S = 0.8
@@ -167,7 +182,7 @@ COMPLETE_STOP_WAIT_S = 5.0
 
 
 def _stop(procs: list[Proc], log, fast: bool) -> None:
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+    for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGKILL):
         alive = [p for p in procs if p.popen.poll() is None]
         if not alive:
             return
@@ -186,6 +201,6 @@ def _stop(procs: list[Proc], log, fast: bool) -> None:
 def _stop_wait(proc: Proc, sig: signal.Signals, fast: bool) -> float:
     if sig == signal.SIGKILL:
         return 3.0
-    if proc.name == "logger" and sig == signal.SIGINT:
+    if proc.name == "logger" and sig == signal.SIGTERM:
         return LOGGER_STOP_WAIT_S
     return STOP_WAIT_S if fast else COMPLETE_STOP_WAIT_S

@@ -18,9 +18,8 @@ from typing import Any, Iterable, Mapping
 import yaml
 
 from flapping_sil.cli.graph import NamespaceError, normalise_namespace
+from flapping_sil.topics import MODES  # the graph's modes, set on every node
 
-#: The graph's modes, set on every node: lockstep on sim time, or the plant at 512 Hz of wall time.
-MODES = ("lockstep", "realtime")
 #: The launch file's arguments, in the order ``--show-args`` lists them.
 ARGUMENTS = ("scenario", "run", "mode", "controller", "namespace", "bag", "params_file")
 #: The graph's other roles: executables of the package that are no controller.

@@ -35,7 +35,11 @@ def main(argv: list[str] | None = None) -> int:
     graph.add_argument("scenario", type=Path)
     graph.add_argument("--run", type=int, default=0, help="index of the run (variant x repeat)")
     graph.add_argument("--param", action="append", default=[], metavar="NODE:NAME:=VALUE",
-                       help="extra node parameter, e.g. plant:mode:=realtime or autopilot:pd.kd:=0.05")
+                       help="extra node parameter, e.g. autopilot:pd.kd:=0.05")
+    graph.add_argument("--mode", choices=("lockstep", "realtime"), default=None,
+                       help="lockstep: each tick waits for the controller, on sim time; realtime: the plant "
+                            "ticks at 512 Hz of wall time; set on every node, QoS depends on it "
+                            "(default: the params file's /** mode, else lockstep)")
     graph.add_argument("--params-file", type=Path, default=None, help="ROS params file (config/sil_params.yaml)")
     graph.add_argument("--bag", type=Path, default=None, help="record every topic to this rosbag2 (MCAP) folder")
     graph.add_argument("--controller", default=None, metavar="MODULE",
@@ -244,8 +248,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             return run_graph(args.scenario, args.run, params, controller=args.controller,
                              params_file=args.params_file, bag=args.bag, namespace=args.namespace,
-                             keep_flying_unrecorded=args.keep_flying_unrecorded)
-        except NamespaceError as exc:
+                             keep_flying_unrecorded=args.keep_flying_unrecorded, mode=args.mode)
+        except (NamespaceError, ValueError) as exc:
             print(f"flapping-sil run: {exc}", file=sys.stderr)
             return 2
     from flapping_sil.bags.export import ExportError

@@ -49,20 +49,24 @@ class AutopilotNode(Node):
         self.mocap_consumed = 0
         self.mocap_samples: list[MocapSample] = []  # received, not yet handed to the loop
         self.skipped = 0                             # ticks whose inputs never came (real time)
+        self.mocap_lost = 0                          # mocap samples announced but never received (real time)
         self.finished = False
         self.exit_code = 0
         self._declare_tunables()
-        qos = common.LOCKSTEP_QOS
-        self.pub_cmd = self.create_publisher(ActuatorCommand, common.TOPIC_COMMAND, qos)
-        self.pub_status = self.create_publisher(AutopilotStatus, common.TOPIC_STATUS, qos)
-        self.create_subscription(Imu, common.TOPIC_IMU, self.on_imu, qos)
-        self.create_subscription(PilotSetpoint, common.TOPIC_SETPOINT, self.on_setpoint, qos)
-        self.create_subscription(Odometry, common.TOPIC_MOCAP, self.on_mocap, qos)
-        self.create_subscription(UInt64MultiArray, common.TOPIC_MOCAP_TICK, self.on_mocap_tick, qos)
+        def qos(topic: str):
+            return common.topic_qos(topic, self.plan.mode)
+
+        self.pub_cmd = self.create_publisher(ActuatorCommand, common.TOPIC_COMMAND, qos(common.TOPIC_COMMAND))
+        self.pub_status = self.create_publisher(AutopilotStatus, common.TOPIC_STATUS, qos(common.TOPIC_STATUS))
+        self.create_subscription(Imu, common.TOPIC_IMU, self.on_imu, qos(common.TOPIC_IMU))
+        self.create_subscription(PilotSetpoint, common.TOPIC_SETPOINT, self.on_setpoint, qos(common.TOPIC_SETPOINT))
+        self.create_subscription(Odometry, common.TOPIC_MOCAP, self.on_mocap, qos(common.TOPIC_MOCAP))
+        self.create_subscription(UInt64MultiArray, common.TOPIC_MOCAP_TICK, self.on_mocap_tick,
+                                 qos(common.TOPIC_MOCAP_TICK))
         if self.needs_truth:
-            self.create_subscription(Odometry, common.TOPIC_GROUND_TRUTH, self.on_truth, qos)
+            self.create_subscription(Odometry, common.TOPIC_GROUND_TRUTH, self.on_truth, qos(common.TOPIC_GROUND_TRUTH))
         # The first command waits until every known reader is matched (see try_step).
-        self.start_timer = self.create_timer(0.02, self.try_step)
+        self.start_timer = common.wall_timer(self, 0.02, self.try_step)
 
     # -- parameters ---------------------------------------------------------------
     def _declare_tunables(self) -> None:
@@ -141,6 +145,7 @@ class AutopilotNode(Node):
             new = self.mocap_totals.pop(k) - self.mocap_consumed
             arrived, self.mocap_samples = self.mocap_samples[:new], self.mocap_samples[new:]
             self.mocap_consumed += new
+            self.mocap_lost += new - len(arrived)        # real time only: the radio link dropped them
             y = self.truth.pop(k, None)
             sp = self.setpoints.pop(k)
             command, status = self.side.step(y if y is not None else np.zeros(self.plan.run.plant.n_output),
@@ -160,6 +165,8 @@ class AutopilotNode(Node):
             self.pub_status.publish(st)
             self.k = k + 1
             if self.k >= self.plan.n_ticks:
+                if self.mocap_lost:
+                    self.get_logger().warning(f"{self.mocap_lost} mocap samples never arrived (best effort in real time)")
                 common.flush(self.pub_cmd, self.pub_status)
                 self.finished = True
 
@@ -180,9 +187,13 @@ class AutopilotNode(Node):
         return True
 
     def ready(self, k: int) -> bool:
-        return (k in self.imu and k in self.setpoints and (not self.needs_truth or k in self.truth)
-                and k in self.mocap_totals
-                and self.mocap_consumed + len(self.mocap_samples) >= self.mocap_totals[k])
+        """All of tick k's inputs are in. In real time the mocap samples come best effort
+        (topics.TOPIC_QOS): the tick goes on with those that arrived, the rest are lost."""
+        if not (k in self.imu and k in self.setpoints and (not self.needs_truth or k in self.truth)
+                and k in self.mocap_totals):
+            return False
+        return (self.plan.mode == "realtime"
+                or self.mocap_consumed + len(self.mocap_samples) >= self.mocap_totals[k])
 
 
 def main() -> None:

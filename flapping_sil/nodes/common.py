@@ -23,23 +23,23 @@ from flapping_sil.topics import LAG_TICKS, TOPIC_CLOCK, TOPIC_DIAGNOSTICS  # noq
 (TOPIC_IMU, TOPIC_GROUND_TRUTH, TOPIC_ACTUATOR_STATE, TOPIC_MOCAP, TOPIC_MOCAP_TICK, TOPIC_SETPOINT, TOPIC_COMMAND,
  TOPIC_STATUS) = (topics.relative(t) for t in topics.ROBOT_TOPICS)
 
-# Lockstep traffic: every message matters and each tick waits for it, so reliable, and
-# transient local so a reader that matches a moment late still gets the first ticks
-# (consumers key everything by tick and ignore what they had). A reliable keep-last
-# writer drops its oldest sample when a slow reader (the recorder, on a busy machine)
-# has not acknowledged it yet, so the history is deep: LAG_TICKS ticks of lag before
-# anything is lost (a few MB per writer).
-LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LAG_TICKS,
-                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# /clock: the same. Sim-time subscribers (best effort or reliable, volatile) still match a
-# transient-local writer and get only new ticks; a recorder that matches a moment late
-# gets the ticks it missed. /diagnostics: reliable, and transient local so a monitor that
-# matches a moment late (a node that fails at start-up reports at once) still gets the
-# last reports; volatile readers such as diagnostic_aggregator match it too.
-CLOCK_QOS = LOCKSTEP_QOS
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+def qos_profile(spec: topics.TopicQos) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
+                      reliability=ReliabilityPolicy[spec.reliability.upper()],
+                      durability=DurabilityPolicy[spec.durability.upper()])
+
+
+def topic_qos(topic: str, mode: str) -> QoSProfile:
+    """The profile of ``topic`` (a TOPIC_* name, relative or not) in ``mode``: the table in
+    flapping_sil/topics.py, one choice per topic and mode (docs/architecture.md, QoS)."""
+    return qos_profile(topics.topic_qos(topic if topic.startswith("/") else "/" + topic, mode))
+
+
+# The lockstep profiles (replay and the recorder's view of the SIL's lockstep offers).
+LOCKSTEP_QOS = topic_qos(topics.TOPIC_IMU, "lockstep")
+CLOCK_QOS = topic_qos(topics.TOPIC_CLOCK, "lockstep")
+DIAGNOSTICS_QOS = qos_profile(topics.DIAGNOSTICS_QOS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,6 +49,7 @@ class FlightPlan:
     scenario: Scenario
     run: RunSpec
     settings: EngineSettings
+    mode: str = "lockstep"         # lockstep | realtime: pacing and QoS (topics.TOPIC_QOS)
 
     @property
     def n_ticks(self) -> int:
@@ -59,8 +60,19 @@ class FlightPlan:
         return 1.0 / self.settings.control_rate_hz
 
 
-def declare_flight(node: Node) -> FlightPlan:
-    """Declare ``scenario`` and ``run`` and load that run; a bad file ends the node clearly."""
+def declare_flight(node: Node, sim_time: bool = True) -> FlightPlan:
+    """Declare ``scenario``, ``run`` and ``mode`` and load that run; a bad file ends the node
+    clearly. In lockstep a node with ``sim_time`` follows the plant's /clock
+    (:func:`follow_sim_time`); the plant, which owns that clock, and the recorder pass False."""
+    node.declare_parameter("mode", "lockstep", ParameterDescriptor(
+        description="lockstep: every node waits for each tick, on sim time (/clock); realtime: the plant "
+                    "ticks at 512 Hz of wall time. Every node of a graph must get the same (QoS depends on it)",
+        read_only=True))
+    mode = node.get_parameter("mode").value
+    if mode not in topics.MODES:
+        raise ConfigError(node.get_name(), "mode", f"{mode!r} is not one of {', '.join(topics.MODES)}")
+    if sim_time and mode == "lockstep":
+        follow_sim_time(node)
     node.declare_parameter("scenario", "", ParameterDescriptor(
         description="scenario YAML (config/scenarios/*.yaml); every node of a graph must get the same",
         read_only=True))
@@ -83,7 +95,25 @@ def declare_flight(node: Node) -> FlightPlan:
     delay = node.get_parameter("command_delay_ticks").value
     if delay >= 0:
         settings = dataclasses.replace(settings, command_delay_ticks=delay)
-    return FlightPlan(scenario, runs[index], settings)
+    return FlightPlan(scenario, runs[index], settings, mode)
+
+
+def follow_sim_time(node: Node) -> None:
+    """use_sim_time true unless given: the node's clock (now(), its timers, its log stamps)
+    is the plant's /clock, as the stamps of the lockstep messages are. Start-up checks run
+    on the steady clock (:func:`wall_timer`): sim time does not move before tick 0."""
+    from rclpy.parameter import Parameter
+
+    if "use_sim_time" not in node._parameter_overrides:      # a user's explicit choice stands
+        node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+
+
+def wall_timer(node: Node, period_s: float, callback: Callable[[], None]):
+    """A timer on the steady clock: start-up checks and watchdogs measure real waiting,
+    whatever the node's clock (sim time stands still until the plant's first tick)."""
+    from rclpy.clock import Clock, ClockType
+
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 def stamp_of_time(t: float):
@@ -211,7 +241,7 @@ def when_ready(node: Node, wanted: Sequence[str], publishers: Sequence[Any], the
         timer.cancel()
         then()
 
-    timer = node.create_timer(0.02, check)
+    timer = wall_timer(node, 0.02, check)
 
 
 def matched_everyone(node: Node, publisher) -> bool:
@@ -256,9 +286,11 @@ def run_node(factory: Callable[[], Node]) -> int:
         code = getattr(node, "exit_code", 0)
     except ConfigError as exc:
         print(f"[{name}] configuration error: {exc}", file=sys.stderr)
+        _report_start_failure(name, f"configuration error: {exc}")
         code = 2
     except ParameterException as exc:
         print(f"[{name}] parameter error: {exc}", file=sys.stderr)
+        _report_start_failure(name, f"parameter error: {exc}")
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         code = getattr(node, "exit_code", 0) if node is not None else 0
@@ -268,6 +300,7 @@ def run_node(factory: Callable[[], Node]) -> int:
         print(f"[{name}] stopped while publishing ({exc})", file=sys.stderr)
         code = getattr(node, "exit_code", 0) if node is not None else 0
     finally:
+        _ignore_further_interrupts()
         close_outputs = getattr(node, "close_outputs", None)
         if close_outputs is not None:          # a bag is finished however long it takes
             close_outputs()
@@ -279,6 +312,7 @@ def run_node(factory: Callable[[], Node]) -> int:
             node.destroy_node()
         if rclpy.ok():
             rclpy.try_shutdown()
+        _ignore_further_interrupts()       # rclpy's shutdown may have put Python's handler back
     return code
 
 
@@ -303,3 +337,51 @@ def _exit_if_teardown_hangs(name: str, code: int) -> None:
     timer = threading.Timer(TEARDOWN_LIMIT_S, abandon)
     timer.daemon = True
     timer.start()
+
+
+def _ignore_further_interrupts() -> None:
+    """The node is stopping: a second SIGINT (ros2 launch sends one after its first) must
+    not break the teardown with a KeyboardInterrupt traceback; SIGKILL still ends it, and
+    a teardown that hangs ends after TEARDOWN_LIMIT_S."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+#: How long a node that cannot start waits for /diagnostics readers to get its report [s].
+FAILURE_REPORT_WAIT_S = 1.0
+
+
+def _report_start_failure(program: str, message: str) -> None:
+    """One ERROR on /diagnostics naming the node and why it could not start, so a monitor
+    sees what the console line says. Published by a stand-in node (the real one never
+    finished constructing; one of the same name in this process gets nothing delivered,
+    seen with Fast DDS), the status named as the real node; a best effort: the exit
+    status already says it."""
+    import time
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    name = program.removeprefix("flapping-sil-").removesuffix("_node")
+    try:
+        node = rclpy.create_node(f"{name}_start_failure")
+    except Exception:                   # noqa: BLE001 — a name rcl refuses: the console line stays
+        return
+    try:
+        pub = node.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, DIAGNOSTICS_QOS)
+        start = time.monotonic()
+        # discovery first (half the wait), then until every reader known is matched
+        while time.monotonic() - start < FAILURE_REPORT_WAIT_S and (
+                time.monotonic() - start < FAILURE_REPORT_WAIT_S / 2 or not matched_everyone(node, pub)):
+            time.sleep(0.02)
+        array = DiagnosticArray(status=[DiagnosticStatus(level=DiagnosticStatus.ERROR,
+                                                         name=f"{node.get_namespace().rstrip('/')}/{name}",
+                                                         hardware_id="flapping_sil", message=message)])
+        array.header.stamp = node.get_clock().now().to_msg()
+        pub.publish(array)
+        flush(pub, timeout_s=FAILURE_REPORT_WAIT_S)
+    finally:
+        node.destroy_node()

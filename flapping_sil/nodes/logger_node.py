@@ -69,10 +69,9 @@ TOPICS = {
 }
 
 
-def known_offered(topic: str) -> QoSProfile:
-    """The QoS the SIL's nodes publish ``topic`` (a key of TOPICS) with."""
-    return {sil_topics.TOPIC_CLOCK: common.CLOCK_QOS,
-            sil_topics.TOPIC_DIAGNOSTICS: common.DIAGNOSTICS_QOS}.get(topic, common.LOCKSTEP_QOS)
+def known_offered(topic: str, mode: str = "lockstep") -> QoSProfile:
+    """The QoS the SIL's nodes publish ``topic`` (a key of TOPICS) with in ``mode``."""
+    return common.topic_qos(topic, mode)
 
 
 @dataclass(frozen=True)
@@ -168,6 +167,7 @@ class LoggerNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("logger", **kwargs)
         self.plan = self._declare_plan()
+        self.mode = self.plan.mode if self.plan is not None else "lockstep"   # the SIL topics' QoS
         desc = ParameterDescriptor
         self.declare_parameter("bag", "", desc(description="output bag folder (must not exist)"))
         topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, desc(
@@ -234,7 +234,7 @@ class LoggerNode(Node):
             return
         for topic, root in self.sil_topics.items():
             if self.selection.wants(topic):
-                self.subscribe(topic, TOPICS[root][1], [known_offered(root)])
+                self.subscribe(topic, TOPICS[root][1], [known_offered(root, self.mode)])
         if not self.selection.default:
             self.create_timer(self.get_parameter("discovery_period_s").value, self.discover)
             self.discover()
@@ -255,7 +255,7 @@ class LoggerNode(Node):
     def _declare_plan(self) -> common.FlightPlan | None:
         """The scenario run, when one is given; standalone recording has none."""
         try:
-            return common.declare_flight(self)
+            return common.declare_flight(self, sim_time=False)    # a recorder stamps on its own clock
         except ConfigError:
             if self.get_parameter("scenario").value:
                 raise                                      # a scenario was given, and it is bad
@@ -299,7 +299,7 @@ class LoggerNode(Node):
     def _register(self, topic: str) -> None:
         """Put ``topic`` in the bag with the QoS its publishers offer (known now: one has sent)."""
         offered = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
-        fallback = [known_offered(self.sil_topics[topic])] if topic in self.sil_topics else []
+        fallback = [known_offered(self.sil_topics[topic], self.mode)] if topic in self.sil_topics else []
         self.writer.add_topic(topic, self.types[topic], [qos_record(q) for q in offered or fallback])
         self._registered.add(topic)
         self.counts.setdefault(topic, 0)

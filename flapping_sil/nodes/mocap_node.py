@@ -34,18 +34,20 @@ class MocapNode(Node):
         self.sent = 0
         self.finished = False
         self.exit_code = 0
-        self.pub = self.create_publisher(Odometry, common.TOPIC_MOCAP, common.LOCKSTEP_QOS)
-        self.pub_tick = self.create_publisher(UInt64MultiArray, common.TOPIC_MOCAP_TICK, common.LOCKSTEP_QOS)
+        mode = self.plan.mode
+        self.pub = self.create_publisher(Odometry, common.TOPIC_MOCAP, common.topic_qos(common.TOPIC_MOCAP, mode))
+        self.pub_tick = self.create_publisher(UInt64MultiArray, common.TOPIC_MOCAP_TICK,
+                                              common.topic_qos(common.TOPIC_MOCAP_TICK, mode))
         # ground truth (and with it tick 0) only once our writers reach a recorder we wait for
         common.when_ready(self, common.declare_wait_for_nodes(self),
                           [self.pub, self.pub_tick],
                           lambda: self.create_subscription(Odometry, common.TOPIC_GROUND_TRUTH, self.on_truth,
-                                                           common.LOCKSTEP_QOS))
+                                                           common.topic_qos(common.TOPIC_GROUND_TRUTH, mode)))
 
     def on_truth(self, msg: Odometry) -> None:
         k = common.tick_of_stamp(msg.header.stamp, self.plan.dt)
-        if k != self.next_tick:
-            return
+        if k < self.next_tick or (k > self.next_tick and self.plan.mode == "lockstep"):
+            return                  # had it; in lockstep nothing is skipped (in real time a late tick may be)
         pose = convert.pose_vector(msg, self.pitch(msg.pose.pose.orientation))
         for sample in self.stream.push(k * self.plan.dt, pose):
             stamp = common.stamp_of_time(sample.exposure_time)

@@ -28,15 +28,18 @@ class PilotNode(Node):
         self.next_tick = 0
         self.finished = False
         self.exit_code = 0
-        self.pub = self.create_publisher(PilotSetpoint, common.TOPIC_SETPOINT, common.LOCKSTEP_QOS)
+        mode = self.plan.mode
+        self.pub = self.create_publisher(PilotSetpoint, common.TOPIC_SETPOINT,
+                                         common.topic_qos(common.TOPIC_SETPOINT, mode))
         # the IMU (and with it tick 0) only once our writer reaches a recorder we wait for
         common.when_ready(self, common.declare_wait_for_nodes(self), [self.pub],
-                          lambda: self.create_subscription(Imu, common.TOPIC_IMU, self.on_imu, common.LOCKSTEP_QOS))
+                          lambda: self.create_subscription(Imu, common.TOPIC_IMU, self.on_imu,
+                                                           common.topic_qos(common.TOPIC_IMU, mode)))
 
     def on_imu(self, msg: Imu) -> None:
         k = common.tick_of_stamp(msg.header.stamp, self.plan.dt)
-        if k != self.next_tick:
-            return
+        if k < self.next_tick or (k > self.next_tick and self.plan.mode == "lockstep"):
+            return                  # had it; in lockstep nothing is skipped (in real time a late tick may be)
         sp = self.side.setpoint(k, msg.angular_velocity.y)
         out = PilotSetpoint(tick=k, mode=int(sp["mode"]), pitch=sp["pitch_sp"], dihedral=sp["dihedral_sp"],
                             frequency=sp["freq_sp"])

@@ -40,9 +40,7 @@ DISCOVERY_SETTLE_S = 0.5
 class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__("plant")
-        self.plan = common.declare_flight(self)
-        self.declare_parameter("mode", "lockstep", ParameterDescriptor(
-            description="lockstep: wait for each command; realtime: 512 Hz wall clock", read_only=True))
+        self.plan = common.declare_flight(self, sim_time=False)     # it owns the clock
         self.declare_parameter("watchdog_timeout_s", 2.0, ParameterDescriptor(
             description="silence of the autopilot after which the watchdog acts [s]; live (ros2 param set)",
             floating_point_range=[FloatingPointRange(from_value=0.01, to_value=3600.0, step=0.0)]))
@@ -52,17 +50,24 @@ class PlantNode(Node):
         self.declare_parameter("startup_timeout_s", 120.0, ParameterDescriptor(
             description="time allowed for the first command (node start-up, compilation) [s]",
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=3600.0, step=0.0)], read_only=True))
+        self.declare_parameter("controller_node", "", ParameterDescriptor(
+            description="the node whose actuator commands fly the robot (name in this namespace, or "
+                        "/ns/name); empty: the one node publishing them when the run starts. Commands "
+                        "from any other publisher are reported, and in lockstep refused", read_only=True))
         self.declare_parameter("watchdog_action", "stop", ParameterDescriptor(
             description="stop: end the run with exit code 3; hold: keep the last command and go on",
             read_only=True))
-        self.mode = self.get_parameter("mode").value
+        self.mode = self.plan.mode
         self.message_driven = self.mode == "lockstep"     # real time: paced by a timer, plain executor
         self.wait_for_nodes = common.declare_wait_for_nodes(self)
         self.action = self.get_parameter("watchdog_action").value
-        for name, value, allowed in (("mode", self.mode, ("lockstep", "realtime")),
-                                     ("watchdog_action", self.action, ("stop", "hold"))):
-            if value not in allowed:
-                raise common.ConfigError(self.get_name(), name, f"{value!r} is not one of {', '.join(allowed)}")
+        if self.action not in ("stop", "hold"):
+            raise common.ConfigError(self.get_name(), "watchdog_action", f"{self.action!r} is not one of stop, hold")
+        self.controller = self._qualified(self.get_parameter("controller_node").value)
+        self.controller_gids: set[bytes] = set()     # the controller's command writers
+        self.senders: dict[bytes, str] = {}          # publisher gid -> its node, as discovery names it
+        self.foreign: dict[str, int] = {}            # other publishers' commands, since the last report
+        self.foreign_total = 0
         self.timeout = self.get_parameter("watchdog_timeout_s").value
         self.startup_timeout = self.get_parameter("startup_timeout_s").value
         self.error_fraction = self.get_parameter("bad_command_error_fraction").value
@@ -84,13 +89,16 @@ class PlantNode(Node):
         self.overruns = 0
         self.finished = False
         self.exit_code = 0
-        qos = common.LOCKSTEP_QOS
-        self.pub_clock = self.create_publisher(Clock, common.TOPIC_CLOCK, common.CLOCK_QOS)
-        self.pub_imu = self.create_publisher(Imu, common.TOPIC_IMU, qos)
-        self.pub_truth = self.create_publisher(Odometry, common.TOPIC_GROUND_TRUTH, qos)
-        self.pub_joints = self.create_publisher(JointState, common.TOPIC_ACTUATOR_STATE, qos)
+        def qos(topic: str):
+            return common.topic_qos(topic, self.mode)
+
+        self.pub_clock = self.create_publisher(Clock, common.TOPIC_CLOCK, qos(common.TOPIC_CLOCK))
+        self.pub_imu = self.create_publisher(Imu, common.TOPIC_IMU, qos(common.TOPIC_IMU))
+        self.pub_truth = self.create_publisher(Odometry, common.TOPIC_GROUND_TRUTH, qos(common.TOPIC_GROUND_TRUTH))
+        self.pub_joints = self.create_publisher(JointState, common.TOPIC_ACTUATOR_STATE,
+                                                qos(common.TOPIC_ACTUATOR_STATE))
         self.pub_diag = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS, common.DIAGNOSTICS_QOS)
-        self.create_subscription(ActuatorCommand, common.TOPIC_COMMAND, self.on_command, qos)
+        self.create_subscription(ActuatorCommand, common.TOPIC_COMMAND, self.on_command, qos(common.TOPIC_COMMAND))
         self.wall_start = time.perf_counter()
         # the watchdog measures the controller's silence from here: its last command, or in
         # lockstep the tick it was last asked (the plant's own time, a slow first step, is not the controller's)
@@ -139,9 +147,10 @@ class PlantNode(Node):
         if missing:
             self.waiting_for = "node " + ", ".join(missing)
             return
-        if (self.pub_imu.get_subscription_count() < 2 or self.pub_truth.get_subscription_count() < 1
-                or self.count_publishers(common.TOPIC_COMMAND) < 1):
+        if self.pub_imu.get_subscription_count() < 2 or self.pub_truth.get_subscription_count() < 1:
             self.waiting_for = "the pilot, controller and mocap"
+            return
+        if not self.find_controller():
             return
         if not all(common.matched_everyone(self, pub) for pub in (self.pub_imu, self.pub_truth, self.pub_joints,
                                                                   self.pub_clock)):
@@ -151,12 +160,57 @@ class PlantNode(Node):
         self.started = True
         self.wall_start = self.silent_since = time.perf_counter()
         self.get_logger().info(f"graph discovered: flying {self.plan.scenario.name} run "
-                               f"{self.plan.run.metadata} for {self.plan.n_ticks} ticks ({self.mode})")
+                               f"{self.plan.run.metadata} for {self.plan.n_ticks} ticks ({self.mode}, "
+                               f"controller {self.controller})")
         self.publish_tick()
         if self.pipelined:
             self.step(self.command)                 # tick 1 flies the held command
         if self.mode == "realtime":
             self.create_timer(self.plan.dt, self.on_realtime_tick)
+
+    def _qualified(self, name: str) -> str:
+        """A node name as /namespace/name: a plain name is in this node's namespace."""
+        if not name or name.startswith("/"):
+            return name
+        return f"{self.get_namespace().rstrip('/')}/{name}"
+
+    def command_writers(self) -> list[tuple[str, bytes]]:
+        """(node, gid) of every publisher of the command topic, as discovery names them now."""
+        topic = self.resolve_topic_name(common.TOPIC_COMMAND)
+        return [(f"{i.node_namespace.rstrip('/')}/{i.node_name}", bytes(i.endpoint_gid))
+                for i in self.get_publishers_info_by_topic(topic)]
+
+    def find_controller(self) -> bool:
+        """True once the controller's command writer is known: ``controller_node``, or the only
+        node publishing commands. Two candidates and none configured: refuse to guess."""
+        writers = [(n, g) for n, g in self.command_writers() if not n.split("/")[-1].startswith("_NODE_NAME_UNKNOWN")]
+        nodes = sorted({n for n, _ in writers})
+        if self.controller:
+            ours = [g for n, g in writers if n == self.controller]
+            if not ours:
+                self.waiting_for = f"the controller {self.controller} (controller_node)"
+                return False
+        elif len(nodes) == 1:
+            self.controller = nodes[0]
+            ours = [g for n, g in writers if n == self.controller]
+        elif not nodes:
+            self.waiting_for = "a controller publishing actuator commands"
+            return False
+        else:
+            raise common.ConfigError(self.get_name(), "controller_node", (
+                f"several nodes publish actuator commands ({', '.join(nodes)}): name the controller with "
+                "-p controller_node:=NAME"))
+        self.controller_gids = set(ours)
+        self.senders.update({g: n for n, g in writers})
+        return True
+
+    def sender(self, info: dict) -> str:
+        """The node that published a message (its gid looked up once, then remembered)."""
+        gid = bytes(info["publisher_gid"]["data"]) if info.get("publisher_gid") else b""
+        if gid not in self.senders:
+            self.senders.update({g: n for n, g in self.command_writers()})
+            self.senders.setdefault(gid, f"an unknown node (gid {gid.hex()})")
+        return self.senders[gid]
 
     def other_publisher(self) -> tuple[str, str] | None:
         """(node, topic) of another node publishing one of this plant's topics, if any (node ""
@@ -185,7 +239,17 @@ class PlantNode(Node):
         if self.mode == "lockstep" and self.answered >= 0 and not self.holding:
             self.silent_since = time.perf_counter()
 
-    def on_command(self, msg: ActuatorCommand) -> None:
+    def on_command(self, msg: ActuatorCommand, info: dict) -> None:
+        gid = bytes(info["publisher_gid"]["data"]) if info.get("publisher_gid") else b""
+        if self.started and gid not in self.controller_gids:
+            name = self.sender(info)
+            if name == self.controller:                # the controller's second writer, say
+                self.controller_gids.add(gid)
+            else:
+                self.foreign[name] = self.foreign.get(name, 0) + 1   # reported once a second
+                self.foreign_total += 1
+                if self.mode == "lockstep":
+                    return                             # only the controller flies a lockstep run
         values = (msg.dihedral, msg.frequency_left, msg.frequency_right)
         if not common.finite(*values):
             self.rejected += 1                   # reported once a second (report_bad_commands)
@@ -268,13 +332,22 @@ class PlantNode(Node):
     def report_bad_commands(self) -> None:
         """One status a second with the bad commands since the last one (none: no report)."""
         rejected, clipped, tick = self.rejected - self.reported[0], self.clipped - self.reported[1], self.reported[2]
-        if self.finished or not (rejected or clipped):
+        foreign, self.foreign = self.foreign, {}
+        if self.finished or not (rejected or clipped or foreign):
             return
         ticks = max(1, self.side.k - tick)
-        level = DiagnosticStatus.ERROR if (rejected + clipped) / ticks > self.error_fraction else DiagnosticStatus.WARN
-        self.report(level, f"bad actuator commands over the last {ticks} ticks: {rejected} non-finite (rejected, "
-                           f"the last valid one held), {clipped} outside the actuator range (clipped)",
-                    rejected_since_last=rejected, clipped_since_last=clipped)
+        parts = []
+        if rejected or clipped:
+            parts.append(f"bad actuator commands over the last {ticks} ticks: {rejected} non-finite (rejected, "
+                         f"the last valid one held), {clipped} outside the actuator range (clipped)")
+        if foreign:
+            what = "refused" if self.mode == "lockstep" else "applied, but they are not the controller's"
+            parts.append("actuator commands from " + ", ".join(f"{n} ({c})" for n, c in sorted(foreign.items()))
+                         + f", not the controller {self.controller}: {what}")
+        bad = rejected + clipped + sum(foreign.values())
+        level = DiagnosticStatus.ERROR if bad / ticks > self.error_fraction else DiagnosticStatus.WARN
+        self.report(level, "; ".join(parts), rejected_since_last=rejected, clipped_since_last=clipped,
+                    foreign_since_last=sum(foreign.values()))
         self.reported = (self.rejected, self.clipped, self.side.k)
 
     def finish(self, code: int, reason: str) -> None:
@@ -285,7 +358,7 @@ class PlantNode(Node):
                     real_time_factor=sim / wall if wall > 0 else math.inf)
         self.get_logger().info(f"{reason}: {self.side.k} ticks, {sim:.3f} s simulated in {wall:.3f} s "
                                f"(real-time factor {sim / wall:.2f}), {self.rejected} commands rejected, {self.clipped} clipped, "
-                               f"{self.overruns} overruns")
+                               f"{self.foreign_total} from other nodes than the controller, {self.overruns} overruns")
         common.flush(self.pub_diag, self.pub_clock, self.pub_imu, self.pub_truth, self.pub_joints)
         self.exit_code = code
         self.finished = True

@@ -38,7 +38,8 @@ class ScheduledPDNode(AutopilotNode):
         self.declare_parameter("schedule.kd", [float(k) for k in self.schedule.kd], ParameterDescriptor(
             description="K_D at each schedule.speeds entry [s], interpolated between, held beyond; live"))
         self.add_on_set_parameters_callback(self.on_schedule_parameters)
-        self.create_subscription(Odometry, common.TOPIC_GROUND_TRUTH, self.on_speed, common.LOCKSTEP_QOS)
+        self.create_subscription(Odometry, common.TOPIC_GROUND_TRUTH, self.on_speed,
+                                 common.topic_qos(common.TOPIC_GROUND_TRUTH, self.plan.mode))
 
     def on_schedule_parameters(self, params: list) -> SetParametersResult:
         """Refuse what the schedule would overwrite; apply a new schedule.kd."""

@@ -65,15 +65,20 @@ def spin_until_finished(node: Node, executor: Executor, turn_period_s: float = T
                 continue
             for sub, handle in zip(subs, sub_handles):
                 if handle.pointer in ready:
-                    _take_all(sub, handle)
+                    _take_all(sub, handle, context)
                     if getattr(node, "finished", False):
                         return
 
 
-def _take_all(sub: Subscription, handle) -> None:
+def _take_all(sub: Subscription, handle, context) -> None:
     with_info = sub._callback_type is Subscription.CallbackType.WithMessageInfo
     while True:
-        taken = handle.take_message(sub.msg_type, sub.raw)
+        try:
+            taken = handle.take_message(sub.msg_type, sub.raw)
+        except RuntimeError:
+            if rclpy.ok(context=context):
+                raise
+            return                  # a stop signal shut the context down between wait and take
         if taken is None:
             return
         if with_info:
