@@ -24,6 +24,12 @@ ROBOT_TOPICS = (TOPIC_IMU, TOPIC_GROUND_TRUTH, TOPIC_ACTUATOR_STATE, TOPIC_MOCAP
                 TOPIC_SETPOINT, TOPIC_COMMAND, TOPIC_STATUS)
 
 
+#: A robot's progress in a multi-robot simulation (its arbitrated plant -> the clock node),
+#: under the robot's namespace: the clock's plumbing, not among the recorded SIL topics
+#: (/clock holds what the clock node made of it; docs/architecture.md).
+TOPIC_SIM_TICK = "/sim/tick"
+
+
 def relative(topic: str) -> str:
     """The name a node uses for ``topic``: relative for a robot topic, as is for a global one."""
     return topic.lstrip("/") if topic in ROBOT_TOPICS else topic

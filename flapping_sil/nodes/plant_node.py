@@ -10,6 +10,10 @@ Bad commands are reported the way diagnostic_updater does it: counted, and once 
 one status with the counts since the last report — non-finite commands (rejected, the last
 valid one held) and commands outside the actuator's range (clipped by the model) — WARN,
 or ERROR when more than ``bad_command_error_fraction`` of the ticks in that second were bad.
+
+Arbitrated (``arbitrated:=true``, one robot of a multi-robot simulation): the clock node
+owns /clock; the plant reports each tick on sim/tick and steps past tick k only once
+/clock has reached t_k (nodes/clock_node.py).
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from sensor_msgs.msg import Imu, JointState
 from flapping_sil.engine.lockstep import PlantSide
 from flapping_sil.msg import ActuatorCommand
 from flapping_sil.nodes import common, convert
+from flapping_sil.nodes.clock_node import ArbitratedClock
 
 
 #: Discovery time before tick 0 [s]: another graph's plant on the same names must be
@@ -50,10 +55,15 @@ class PlantNode(Node):
             description="share of the ticks of a one-second report with bad commands above which it is an ERROR",
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0, step=0.0)], read_only=True))
         self.declare_parameter("startup_timeout_s", 120.0, ParameterDescriptor(
-            description="time allowed for the first command (node start-up, compilation) [s]",
+            description="time allowed for the first command (node start-up, compilation) [s]; arbitrated, also "
+                        "the longest wait for /clock (the clock node watches the robots itself, and names one that stalls)",
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=3600.0, step=0.0)], read_only=True))
         self.declare_parameter("watchdog_action", "stop", ParameterDescriptor(
             description="stop: end the run with exit code 3; hold: keep the last command and go on",
+            read_only=True))
+        self.declare_parameter("arbitrated", False, ParameterDescriptor(
+            description="false: this plant owns /clock; true: one robot of a multi-robot simulation, whose /clock the "
+                        "clock node publishes: report each tick on sim/tick, step past tick k once /clock has reached it",
             read_only=True))
         self.mode = self.get_parameter("mode").value
         self.message_driven = self.mode == "lockstep"     # real time: paced by a timer, plain executor
@@ -63,6 +73,9 @@ class PlantNode(Node):
                                      ("watchdog_action", self.action, ("stop", "hold"))):
             if value not in allowed:
                 raise common.ConfigError(self.get_name(), name, f"{value!r} is not one of {', '.join(allowed)}")
+        arbitrated = self.get_parameter("arbitrated").value
+        if arbitrated and self.mode != "lockstep":
+            raise common.ConfigError(self.get_name(), "arbitrated", "a shared clock needs mode lockstep")
         self.timeout = self.get_parameter("watchdog_timeout_s").value
         self.startup_timeout = self.get_parameter("startup_timeout_s").value
         self.error_fraction = self.get_parameter("bad_command_error_fraction").value
@@ -85,7 +98,10 @@ class PlantNode(Node):
         self.finished = False
         self.exit_code = 0
         qos = common.LOCKSTEP_QOS
-        self.pub_clock = self.create_publisher(Clock, common.TOPIC_CLOCK, common.CLOCK_QOS)
+        # arbitrated, this robot's clock-ish publisher is its tick report to the clock node
+        self.clock = ArbitratedClock(self, self.plan.dt, self.plan.n_ticks) if arbitrated else None
+        self.pub_clock = self.clock.pub if arbitrated else self.create_publisher(Clock, common.TOPIC_CLOCK,
+                                                                                  common.CLOCK_QOS)
         self.pub_imu = self.create_publisher(Imu, common.TOPIC_IMU, qos)
         self.pub_truth = self.create_publisher(Odometry, common.TOPIC_GROUND_TRUTH, qos)
         self.pub_joints = self.create_publisher(JointState, common.TOPIC_ACTUATOR_STATE, qos)
@@ -178,7 +194,10 @@ class PlantNode(Node):
         k = self.side.k
         stamp = common.stamp_of_tick(k, self.plan.dt)
         y, imu = self.side.outputs()
-        self.pub_clock.publish(Clock(clock=stamp))
+        if self.clock is None:
+            self.pub_clock.publish(Clock(clock=stamp))
+        else:
+            self.clock.report(k)
         self.pub_imu.publish(convert.imu_message(imu, stamp))
         self.pub_truth.publish(convert.ground_truth_message(y, stamp))
         self.pub_joints.publish(convert.actuator_state_message(self.side.x, self.side.plant.state_names, stamp))
@@ -186,6 +205,9 @@ class PlantNode(Node):
             self.silent_since = time.perf_counter()
 
     def on_command(self, msg: ActuatorCommand) -> None:
+        if self.clock is not None and self.clock.holding:
+            self.clock.defer(lambda: self.on_command(msg))   # handled in order once the held step has run
+            return
         values = (msg.dihedral, msg.frequency_left, msg.frequency_right)
         if not common.finite(*values):
             self.rejected += 1                   # reported once a second (report_bad_commands)
@@ -225,8 +247,12 @@ class PlantNode(Node):
             self.report(DiagnosticStatus.OK, f"actuator commands back at tick {self.side.k}")
 
     def step(self, command: np.ndarray) -> None:
+        if self.clock is not None and self.clock.hold(self.side.k, lambda: self.step(command)):
+            return                              # stepped once /clock has reached this tick
         self.side.advance(command)
         if self.side.k >= self.plan.n_ticks:
+            if self.clock is not None:
+                self.clock.report(self.side.k)  # done: the clock no longer waits for this robot
             self.finish(0, "run complete")
         else:
             self.publish_tick()
@@ -245,6 +271,14 @@ class PlantNode(Node):
 
     def on_watchdog(self) -> None:
         if self.finished:
+            return
+        if self.clock is not None and self.clock.holding:
+            # the controller has answered; the other robots are late, and the clock node watches them
+            if self.clock.waited() >= self.startup_timeout:
+                message = f"no {self.clock.awaited()} in {self.clock.waited():.2f} s (is the clock node running?)"
+                self.report(DiagnosticStatus.ERROR, message + ": ending the run")
+                self.get_logger().error(message + ": ending the run")
+                self.finish(3, "watchdog")
             return
         limit = self.startup_timeout if self.answered < 0 else self.timeout
         silent = time.perf_counter() - self.silent_since
