@@ -2,7 +2,9 @@
 # given on the command line / launch arguments. Everything here can be set at start-up
 # with -p; while running (`ros2 param set`) only those marked "live" change anything —
 # the others are read-only and a set is refused, never accepted and ignored.
-plant:
+# Keys are /**/NODE so they reach a node in any namespace (a namespaced run, each robot of
+# a multi-robot simulation); a plain NODE key matches the root namespace only.
+/**/plant:
   ros__parameters:
     mode: lockstep              # lockstep | realtime (read-only)
     watchdog_timeout_s: 2.0     # silence of the controller before the watchdog acts (live)
@@ -11,8 +13,13 @@ plant:
     bad_command_error_fraction: 0.1   # share of bad commands in a 1 s report that makes it an ERROR (read-only)
     command_delay_ticks: -1     # -1: the scenario's engine.command_delay_ticks; 1: pipelined, one tick late (read-only)
     # wait_for_nodes: [logger]  # first messages wait for these (run --bag / bag:= set it for all four nodes)
-autopilot:
+    # arbitrated: false         # true: one robot of a multi-robot simulation (run --robot / multi_robot.launch.py set it) (read-only)
+/**/autopilot:
   ros__parameters:
     command_delay_ticks: -1
     pd.kp: 0.511                # live, as every autopilot gain (pd.*, reference.*, command_filter.*)
     pd.kd: 0.0654               # live on the autopilot; scheduled_pd refuses it (schedule.kd is live there)
+/**/clock:                      # the clock node of a multi-robot simulation
+  ros__parameters:
+    startup_timeout_s: 120.0    # every robot's first tick and first step (read-only)
+    watchdog_timeout_s: 5.0     # the clock standing still this long ends the simulation; above the plants' (live)

@@ -1,11 +1,14 @@
-"""The one clock of a multi-robot simulation (no ROS)."""
+"""The one clock of a multi-robot simulation, and the node list run and the launch file build (no ROS)."""
 
 from __future__ import annotations
 
 import random
+from pathlib import Path
 
 import pytest
 
+from flapping_sil.cli.simulation import (ExitWatch, Robot, RobotSpecError, parse_robot, parse_robots,
+                                         simulation_nodes, with_params)
 from flapping_sil.engine.sim_clock import ClockArbiter, may_step, tick_ns
 
 DT = 1 / 512
@@ -77,3 +80,64 @@ def test_no_robot_runs_more_than_one_tick_ahead_and_none_deadlocks(seed):
             if k[r] < ends[r]:
                 assert tick_ns(k[r], DT) <= published + tick_ns(1, DT) + 1, (r, k, published)
     assert k == ends
+
+
+def test_robot_specs_name_a_namespace_a_scenario_and_a_run():
+    default = Path("A.yaml")
+    assert parse_robot("nimble1", default, 2) == Robot("/nimble1", default, 2)
+    assert parse_robot("/lab/nimble2=B.yaml@3", default) == Robot("/lab/nimble2", Path("B.yaml"), 3)
+    assert parse_robot("n3=dir@home/C.yaml", default) == Robot("/n3", Path("dir@home/C.yaml"), 0)
+    assert parse_robot("n4@1", default) == Robot("/n4", default, 1)
+    for bad, why in (("/", "namespace of its own"), ("1robot", "not valid"), ("n=", "no scenario file"),
+                     ("a b", "not valid")):
+        with pytest.raises(RobotSpecError, match=why):
+            parse_robot(bad, default)
+    with pytest.raises(RobotSpecError, match="listed twice"):
+        parse_robots(["nimble1", "/nimble1=B.yaml"], default)
+    with pytest.raises(RobotSpecError, match="no robot"):
+        parse_robots([], default)
+
+
+def test_a_simulation_is_a_clock_one_logger_and_a_graph_per_robot():
+    robots = [Robot("/nimble1", Path("A.yaml"), 0), Robot("/nimble2", Path("B.yaml"), 1)]
+    nodes = simulation_nodes(robots, bag=Path("out/bag"))
+    assert [n.label for n in nodes] == ["clock", "logger", "nimble1/plant", "nimble1/mocap", "nimble1/pilot",
+                                        "nimble1/autopilot", "nimble2/plant", "nimble2/mocap", "nimble2/pilot",
+                                        "nimble2/autopilot"]
+    clock, logger, plant = nodes[0], nodes[1], nodes[6]
+    assert clock.ros_args() == ["-p", "robots:=[/nimble1,/nimble2]", "-p", "wait_for_nodes:=[/logger]"]
+    assert dict(logger.parameters)["namespaces"] == ["/nimble1", "/nimble2"] and not logger.ends_itself
+    assert "scenario" not in dict(logger.parameters)           # the flights may differ in length
+    args = plant.ros_args()
+    assert args[:2] == ["-r", "__ns:=/nimble2"]
+    assert not any("clock" in a for a in args)                 # the global /clock, not remapped
+    assert {"arbitrated:=true", "run:=1", "wait_for_nodes:=[/logger]",
+            f"scenario:={Path('B.yaml').resolve()}"} <= set(args)
+    assert [n.role for n in nodes].count("plant") == 2
+    # without a bag nothing waits for a logger
+    assert not any("wait_for_nodes" in a for n in simulation_nodes(robots) for a in n.ros_args())
+    # a swapped controller is every robot's
+    assert {n.module for n in simulation_nodes(robots, controller="my.ctrl") if n.name == "autopilot"} == {"my.ctrl"}
+
+
+def test_params_go_to_every_robots_node_or_to_one():
+    robots = [Robot("/nimble1", Path("A.yaml")), Robot("/nimble2", Path("A.yaml"))]
+    nodes = with_params(simulation_nodes(robots), {"plant": ["watchdog_timeout_s:=1.0"],
+                                                  "nimble2/plant": ["startup_timeout_s:=5.0"],
+                                                  "clock": ["watchdog_timeout_s:=9.0"]})
+    extra = {n.label: n.extra for n in nodes}
+    assert extra["nimble1/plant"] == ("watchdog_timeout_s:=1.0",)
+    assert extra["nimble2/plant"] == ("watchdog_timeout_s:=1.0", "startup_timeout_s:=5.0")
+    assert extra["clock"] == ("watchdog_timeout_s:=9.0",) and extra["nimble1/mocap"] == ()
+    assert nodes[1].ros_args()[-2:] == ["-p", "watchdog_timeout_s:=1.0"]     # after the simulation's own
+    with pytest.raises(RobotSpecError, match="nimble3/plant"):
+        with_params(simulation_nodes(robots), {"nimble3/plant": ["x:=1"]})
+
+
+def test_the_launch_files_stop_rule_is_runs():
+    watch = ExitWatch(simulation_nodes([Robot("/a", Path("A.yaml")), Robot("/b", Path("A.yaml"))], bag=Path("b")))
+    ends = ["clock", "a/plant", "a/mocap", "a/pilot", "a/autopilot", "b/plant", "b/mocap", "b/pilot"]
+    assert all(watch.exited(label, 0) is None for label in ends)
+    assert watch.exited("b/autopilot", 0) == "every robot's flight is done"     # then the logger is stopped
+    failing = ExitWatch(simulation_nodes([Robot("/a", Path("A.yaml"))]))
+    assert failing.exited("a/plant", 3) == "a/plant exited with 3: stopping the simulation"

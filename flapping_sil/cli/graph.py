@@ -9,6 +9,9 @@ The exit status is non-zero if any node failed.
 With ``namespace`` every node runs in it (``-r __ns:=NS``): the robot topics move with it
 and ``/clock`` is remapped to ``NS/clock``, because each lockstep run owns its clock and
 two runs in one domain must not publish one ``/clock`` (docs/architecture.md).
+
+:func:`run_simulation` flies several robots in one simulation instead: one graph per robot
+in its namespace, one global ``/clock`` from the clock node (``cli/simulation.py``).
 """
 
 from __future__ import annotations
@@ -34,6 +37,8 @@ class Proc:
     name: str
     popen: subprocess.Popen
     stopped_by_us: bool = False
+    role: str = ""               # plant | clock | logger
+    ends_itself: bool = True     # false: runs until stopped (a simulation's logger)
 
 
 #: One or more name tokens (letters, digits, underscores; not starting with a digit).
@@ -104,55 +109,87 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
         # the rest: nothing is lost, and each topic is recorded in order
         for name in ("plant", "mocap", "pilot", "autopilot"):
             node_params[name] = ["wait_for_nodes:=[logger]", *node_params.get(name, [])]
+    commands = []
+    for name, module in nodes:
+        extra = list(ns_args)
+        for assignment in node_params.get(name, []):
+            extra += ["-p", assignment]
+        commands.append((name, node_command(module, scenario.resolve(), run, extra, params_file),
+                         name if name in ("plant", "logger") else "", True))
+    return _supervise(commands, log, grace_s, keep_flying_unrecorded)
+
+
+def run_simulation(robots: Sequence, node_params: dict[str, list[str]] | None = None, controller: str | None = None,
+                   params_file: Path | None = None, bag: Path | None = None, grace_s: float = 10.0,
+                   log=sys.stdout, keep_flying_unrecorded: bool = False) -> int:
+    """Fly several robots (``cli.simulation.Robot``: namespace, scenario, run) in one simulation
+    on one ``/clock``; return its exit status, by the rules of :func:`run_graph`: a node that
+    fails stops every robot at once, and the status is a failed plant's (3: its watchdog),
+    else the failed node's (3: the clock node found a robot missing or stalled; 2: a
+    configuration error), else 1. ``node_params`` keys: ``plant`` (every robot's),
+    ``nimble1/plant`` (that robot's), ``clock``, ``logger``; ``bag``: one bag of every robot."""
+    from flapping_sil.cli.simulation import simulation_nodes, with_params
+
+    nodes = with_params(simulation_nodes(robots, bag, controller), dict(node_params or {}))
+    files = ["--params-file", str(params_file)] if params_file else []
+    commands = [(n.label, [sys.executable, "-m", n.module, "--ros-args", *files, *n.ros_args()], n.role,
+                 n.ends_itself) for n in nodes]
+    return _supervise(commands, log, grace_s, keep_flying_unrecorded)
+
+
+def _supervise(commands: Sequence[tuple[str, list[str], str, bool]], log, grace_s: float,
+               keep_flying_unrecorded: bool) -> int:
+    """Start (name, argv, role, ends_itself) processes, watch them, stop them: the exit rules of run_graph."""
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     procs: list[Proc] = []
     seen_errors: set[str] = set()          # a configuration error is printed once, not once per node
     lock = threading.Lock()
-    for name, module in nodes:
-        extra = list(ns_args)
-        for assignment in node_params.get(name, []):
-            extra += ["-p", assignment]
-        popen = subprocess.Popen(node_command(module, scenario.resolve(), run, extra, params_file), env=env, text=True,
+    for name, argv, role, ends_itself in commands:
+        popen = subprocess.Popen(argv, env=env, text=True,
                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
-        proc = Proc(name, popen)
+        proc = Proc(name, popen, role=role, ends_itself=ends_itself)
         threading.Thread(target=_pump, args=(proc, popen.stdout, log, seen_errors, lock), daemon=True).start()
         procs.append(proc)
-    plant = procs[0]
+    plants = [p for p in procs if p.role == "plant"]
     failure: Proc | None = None
     try:
-        while plant.popen.poll() is None:
+        while any(p.popen.poll() is None for p in plants):
             failed = [p for p in procs if p.popen.poll() not in (None, 0)
-                      and not (keep_flying_unrecorded and p.name == "logger")]
+                      and not (keep_flying_unrecorded and p.role == "logger")]
             if failed:
                 failure = failed[0]
-                what = ("the flight is no longer recorded" if failure.name == "logger"
+                what = ("the flight is no longer recorded" if failure.role == "logger"
                         else "the flight cannot go on")
                 log.write(f"[graph] {failure.name} exited with {failure.popen.returncode}: {what}; "
                           "stopping the graph\n")
                 break
             time.sleep(0.02)
-        if failure is None and plant.popen.returncode == 0:
-            # a complete run: the others know its last tick and end by themselves
+        failed_plant = next((p for p in plants if p.popen.returncode not in (0, None)), None)
+        if failure is None and failed_plant is None:
+            # a complete run: the others know its last tick and end by themselves (a
+            # simulation's logger records until it is stopped, below)
             deadline = time.monotonic() + grace_s
-            while time.monotonic() < deadline and any(p.popen.poll() is None for p in procs):
+            while time.monotonic() < deadline and any(p.popen.poll() is None for p in procs if p.ends_itself):
                 time.sleep(0.05)
         elif failure is None:
-            log.write(f"[graph] plant exited with {plant.popen.returncode}: stopping the graph\n")
+            log.write(f"[graph] {failed_plant.name} exited with {failed_plant.popen.returncode}: stopping the graph\n")
     except KeyboardInterrupt:
         log.write("[graph] interrupted: stopping the graph\n")
     finally:
         # after a complete run, stragglers get time; after a failure, the flight stops now
-        _stop(procs, log, fast=failure is not None or plant.popen.returncode not in (0, None))
+        _stop(procs, log, fast=failure is not None or any(p.popen.returncode not in (0, None) for p in plants))
     codes = {p.name: p.popen.returncode for p in procs}
     bad = {n: c for n, c in codes.items() if c != 0 and not (c in (-signal.SIGINT, 130) and
                                                              next(p for p in procs if p.name == n).stopped_by_us)}
     for name, code in codes.items():
         log.write(f"[graph] {name}: exit {code}\n")
-    # the plant's own status when it failed (3: its watchdog ended the run), else the first
-    # failed node's (2: a configuration error), else 1 (a node killed by a signal)
-    if bad.get("plant", 0) > 0:
-        return bad["plant"]
+    # the plant's own status when it failed (3: its watchdog ended the run; with several, the one
+    # that stopped the simulation, else the first), else the first failed node's (2: a
+    # configuration error), else 1 (a node killed by a signal)
+    failed_plants = [p for p in plants if bad.get(p.name, 0) > 0]
+    if failed_plants:
+        return (failure if failure in failed_plants else failed_plants[0]).popen.returncode
     if failure is not None and failure.popen.returncode > 0:
         return failure.popen.returncode
     return 1 if bad else 0
@@ -186,6 +223,6 @@ def _stop(procs: list[Proc], log, fast: bool) -> None:
 def _stop_wait(proc: Proc, sig: signal.Signals, fast: bool) -> float:
     if sig == signal.SIGKILL:
         return 3.0
-    if proc.name == "logger" and sig == signal.SIGINT:
+    if proc.role == "logger" and sig == signal.SIGINT:
         return LOGGER_STOP_WAIT_S
     return STOP_WAIT_S if fast else COMPLETE_STOP_WAIT_S

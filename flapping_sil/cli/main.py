@@ -45,6 +45,11 @@ def main(argv: list[str] | None = None) -> int:
     graph.add_argument("--namespace", default="/", metavar="NS",
                        help="run every node in this namespace (its topics and its /clock move there), "
                             "e.g. /nimble1: several runs can share a ROS domain")
+    graph.add_argument("--robot", action="append", default=[], metavar="NAME[=SCENARIO][@RUN]",
+                       help="fly this robot in one simulation with the others given (repeat it): its graph in "
+                            "namespace NAME, flying SCENARIO (default: the positional one) run RUN (default "
+                            "--run); one global /clock for all; --bag records every robot in one bag; "
+                            "--param NAME/NODE:... sets one robot's node")
 
     play = sub.add_parser("replay", help="publish a bag's topics with their recorded timing (rosbag2 MCAP)")
     play.add_argument("bag", type=Path, help="bag folder (or .mcap file)")
@@ -237,15 +242,24 @@ def main(argv: list[str] | None = None) -> int:
             print(f"flapping-sil score: {exc}", file=sys.stderr)
             return 2
     if args.command == "run":
-        from flapping_sil.cli.graph import run_graph
-
-        from flapping_sil.cli.graph import NamespaceError
+        from flapping_sil.cli.graph import NamespaceError, run_graph, run_simulation
+        from flapping_sil.cli.simulation import RobotSpecError, parse_robots
 
         try:
+            if args.robot:
+                if args.namespace != "/":
+                    raise RobotSpecError("--namespace and --robot: each robot's namespace is its NAME; "
+                                         "give --robot NAME for each")
+                robots = parse_robots(args.robot, args.scenario, args.run)
+                missing = [r.scenario for r in robots if not r.scenario.is_file()]
+                if missing:
+                    raise RobotSpecError(f"scenario file {missing[0]} does not exist")
+                return run_simulation(robots, params, controller=args.controller, params_file=args.params_file,
+                                      bag=args.bag, keep_flying_unrecorded=args.keep_flying_unrecorded)
             return run_graph(args.scenario, args.run, params, controller=args.controller,
                              params_file=args.params_file, bag=args.bag, namespace=args.namespace,
                              keep_flying_unrecorded=args.keep_flying_unrecorded)
-        except NamespaceError as exc:
+        except (NamespaceError, RobotSpecError) as exc:
             print(f"flapping-sil run: {exc}", file=sys.stderr)
             return 2
     from flapping_sil.bags.export import ExportError

@@ -1,7 +1,9 @@
 """logger: records ROS 2 topics, losslessly, to a rosbag2 bag (MCAP storage) — by default the SIL graph's.
 
 Which topics: ``topics`` (names), ``regex`` (names matching it) and ``exclude`` (names
-matching it are left out); with neither ``topics`` nor ``regex``, the SIL graph's topics.
+matching it are left out); with neither ``topics`` nor ``regex``, the SIL graph's topics:
+those of this node's namespace, or with ``namespaces`` those of every robot listed (a
+multi-robot simulation: one bag), and the global ones (/clock, /diagnostics) once.
 The SIL's own topics are subscribed at start, so no tick is missed; any other selected
 topic is subscribed when it appears in the graph, with the type its publishers announce
 and a reader QoS all of them can match. Each topic goes into the bag with the QoS
@@ -174,6 +176,9 @@ class LoggerNode(Node):
             description="topics to record (with regex: these and the matching ones; neither: the SIL graph's)"))
         self.declare_parameter("regex", "", desc(description="record every topic whose name matches (re.search)"))
         self.declare_parameter("exclude", "", desc(description="leave out every topic whose name matches"))
+        namespaces = self.declare_parameter("namespaces", Parameter.Type.STRING_ARRAY, desc(
+            description="the robot namespaces whose SIL topics to record (a multi-robot simulation, e.g. "
+                        "[/nimble1, /nimble2]); empty: this node's own", read_only=True)).value
         self.declare_parameter("compression", "none", desc(description="MCAP chunk compression: none | zstd | lz4"))
         self.declare_parameter("chunk_size", 256 * 1024, desc(
             description="MCAP chunk size [bytes]: a crash loses at most the open chunk",
@@ -198,8 +203,16 @@ class LoggerNode(Node):
         if not bag:
             raise ConfigError(self.get_name(), "bag", "parameter not set: -p bag:=out/run/bag")
         self.bag = Path(bag)
-        # the SIL's topics where this logger's namespace and remappings put them: resolved -> root name
+        # the SIL's topics where this logger's namespace (or each robot's) and remappings put them:
+        # resolved -> root name
         self.sil_topics = {self.resolve_topic_name(sil_topics.relative(t)): t for t in TOPICS}
+        if namespaces:
+            self.sil_topics = {self.resolve_topic_name(t): t for t in TOPICS if t not in sil_topics.ROBOT_TOPICS}
+            for namespace in namespaces:
+                if not namespace.strip("/") or any(c.isspace() for c in namespace):
+                    raise ConfigError(self.get_name(), "namespaces", f"{namespace!r} is not a robot namespace "
+                                                                     "(e.g. /nimble1)")
+                self.sil_topics.update({sil_topics.in_namespace(t, namespace): t for t in sil_topics.ROBOT_TOPICS})
         self.selection = TopicSelection.parse(topics.value, self.get_parameter("regex").value,
                                               self.get_parameter("exclude").value, self.get_name(),
                                               frozenset(self.sil_topics), self.resolve_topic_name)
