@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import random
 from pathlib import Path
 
@@ -11,6 +12,7 @@ from flapping_sil.cli.simulation import (ExitWatch, Robot, RobotSpecError, parse
                                          simulation_nodes, with_params)
 from flapping_sil.engine.sim_clock import ClockArbiter, may_step, tick_ns
 
+ROOT = Path(__file__).resolve().parents[1]
 DT = 1 / 512
 
 
@@ -141,3 +143,14 @@ def test_the_launch_files_stop_rule_is_runs():
     assert watch.exited("b/autopilot", 0) == "every robot's flight is done"     # then the logger is stopped
     failing = ExitWatch(simulation_nodes([Robot("/a", Path("A.yaml"))]))
     assert failing.exited("a/plant", 3) == "a/plant exited with 3: stopping the simulation"
+
+
+def test_the_multi_robot_launch_file_builds_on_the_plain_functions():
+    """launch is not installed here: the file must at least compile and take its node list
+    from cli.simulation (what the tests above check) rather than a copy of its own."""
+    path = ROOT / "launch" / "multi_robot.launch.py"
+    tree = ast.parse(path.read_text(), str(path))
+    imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+                and node.module == "flapping_sil.cli.simulation" for alias in node.names}
+    assert {"parse_robots", "simulation_nodes", "ExitWatch"} <= imported
+    assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description" for n in tree.body)
