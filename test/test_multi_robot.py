@@ -175,6 +175,13 @@ def test_the_clock_node_names_robots_that_never_came_and_refuses_a_bad_list():
         assert done.stderr.count("configuration error") == 1 and "Traceback" not in done.stderr
 
 
+def test_the_logger_refuses_a_robot_namespace_it_cannot_record(tmp_path):
+    for bad in ("/1x", "/"):
+        done = _node("flapping_sil.nodes.logger_node", "-p", f"bag:={tmp_path / 'bag'}", "-p", f"namespaces:=[/ok,{bad}]")
+        assert done.returncode == 2 and f"namespaces: {bad!r} is not a robot namespace" in done.stderr, done.stderr
+        assert "Traceback" not in done.stderr and not (tmp_path / "bag").exists()
+
+
 def test_an_arbitrated_plant_needs_lockstep(tmp_path):
     done = _node("flapping_sil.nodes.plant_node", "-p", f"scenario:={scenario(tmp_path, 'a', 1.0)}",
                  "-p", "mode:=realtime", "-p", "arbitrated:=true")
@@ -221,3 +228,96 @@ def test_run_refuses_a_bad_robot_list_before_anything_starts(tmp_path, capsys, a
     assert main(["run", str(scenario(tmp_path, "a", 1.0)), *args]) == 2
     assert expect in capsys.readouterr().err
     assert time.monotonic() - started < 5
+
+
+class _FakeRobots:
+    """This process as the robots' plants (their tick reports) and, optionally, a second /clock publisher."""
+
+    def __init__(self, robots: list[str], squat_clock: bool = False) -> None:
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import UInt64MultiArray
+
+        rclpy.init()
+        self.node = rclpy.create_node("fake_robots")
+        self.pubs = {r: self.node.create_publisher(UInt64MultiArray, f"{r}/sim/tick", common.LOCKSTEP_QOS)
+                     for r in robots}
+        self.clock = self.node.create_publisher(Clock, "/clock", common.CLOCK_QOS) if squat_clock else None
+        self.msg = UInt64MultiArray
+
+    def report(self, robot: str, k: int, end: int) -> None:
+        self.pubs[robot].publish(self.msg(data=[round(k / 512 * 1e9), round(end / 512 * 1e9)]))
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.shutdown()
+
+
+def _clock_node(*params: str) -> subprocess.Popen:
+    args = [sys.executable, "-m", "flapping_sil.nodes.clock_node", "--ros-args"]
+    for p in params:
+        args += ["-p", p]
+    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _until(proc: subprocess.Popen, fake: _FakeRobots, what, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while proc.poll() is None and not what() and time.monotonic() < deadline:
+        rclpy.spin_once(fake.node, timeout_sec=0.05)
+
+
+def test_the_clock_node_names_the_robot_it_stands_still_for_and_ends_when_all_are_done():
+    from rosgraph_msgs.msg import Clock
+
+    fake = _FakeRobots(["/r1", "/r2"])
+    clocks: list[int] = []
+    fake.node.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.nanosec), common.CLOCK_QOS)
+    proc = _clock_node("robots:=[/r1,/r2]", "watchdog_timeout_s:=0.5")
+    try:
+        _until(proc, fake, lambda: fake.node.count_subscribers("/r2/sim/tick") > 0)
+        for k in (0, 1):                            # paced as plants are: a tick once the clock has the last
+            fake.report("/r1", k, 10)
+            fake.report("/r2", k, 3)
+            _until(proc, fake, lambda: len(clocks) > k)
+        fake.report("/r1", 2, 10)                   # /r2 stays at tick 1
+        _until(proc, fake, lambda: False, timeout=30.0)
+        out = proc.communicate(timeout=30)[0]
+    finally:
+        fake.close()
+    assert proc.returncode == 3, out
+    assert clocks == [0, round(1e9 / 512)], clocks          # /r1's tick 2 is not the clock's
+    assert re.search(r"the clock has stood at 0\.002 s for 0\.\d+ s: robot /r2 reported no tick", out), out
+
+    fake = _FakeRobots(["/r1", "/r2"])
+    clocks.clear()
+    fake.node.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.nanosec), common.CLOCK_QOS)
+    proc = _clock_node("robots:=[/r1,/r2]")
+    try:
+        _until(proc, fake, lambda: fake.node.count_subscribers("/r2/sim/tick") > 0)
+        fake.report("/r1", 0, 2)
+        fake.report("/r2", 0, 1)
+        _until(proc, fake, lambda: len(clocks) > 0)
+        fake.report("/r2", 1, 1)                    # /r2 done: the clock follows /r1 alone
+        fake.report("/r1", 1, 2)
+        _until(proc, fake, lambda: len(clocks) > 1)
+        fake.report("/r1", 2, 2)
+        _until(proc, fake, lambda: False, timeout=30.0)
+        out = proc.communicate(timeout=30)[0]
+    finally:
+        fake.close()
+    assert proc.returncode == 0 and "simulation complete: 2 robots, clock at 0.002 s" in out, out
+    assert clocks == [0, round(1e9 / 512)], clocks
+
+
+def test_the_clock_node_refuses_a_second_clock():
+    fake = _FakeRobots(["/r1"], squat_clock=True)
+    proc = _clock_node("robots:=[/r1]")
+    try:
+        _until(proc, fake, lambda: fake.node.count_subscribers("/r1/sim/tick") > 0)
+        time.sleep(0.5)                               # discovery names this node to the clock node
+        fake.report("/r1", 0, 10)
+        _until(proc, fake, lambda: False, timeout=30.0)
+        out = proc.communicate(timeout=30)[0]
+    finally:
+        fake.close()
+    assert proc.returncode == 2, out
+    assert "refusing to start: /clock already has a publisher, node /fake_robots" in out, out

@@ -25,7 +25,10 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
+
+if TYPE_CHECKING:                       # cli.simulation imports this module
+    from flapping_sil.cli.simulation import Robot
 
 # (name, module run with python -m); the plant comes first: the run ends with it.
 NODES = (("plant", "flapping_sil.nodes.plant_node"), ("mocap", "flapping_sil.nodes.mocap_node"),
@@ -119,7 +122,7 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
     return _supervise(commands, log, grace_s, keep_flying_unrecorded)
 
 
-def run_simulation(robots: Sequence, node_params: dict[str, list[str]] | None = None, controller: str | None = None,
+def run_simulation(robots: Sequence[Robot], node_params: dict[str, list[str]] | None = None, controller: str | None = None,
                    params_file: Path | None = None, bag: Path | None = None, grace_s: float = 10.0,
                    log=sys.stdout, keep_flying_unrecorded: bool = False) -> int:
     """Fly several robots (``cli.simulation.Robot``: namespace, scenario, run) in one simulation

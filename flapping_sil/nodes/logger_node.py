@@ -40,9 +40,11 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.duration import Duration, Infinite
 from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.exceptions import InvalidNamespaceException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.validate_namespace import validate_namespace
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import UInt64MultiArray
@@ -205,14 +207,19 @@ class LoggerNode(Node):
         self.bag = Path(bag)
         # the SIL's topics where this logger's namespace (or each robot's) and remappings put them:
         # resolved -> root name
-        self.sil_topics = {self.resolve_topic_name(sil_topics.relative(t)): t for t in TOPICS}
         if namespaces:
             self.sil_topics = {self.resolve_topic_name(t): t for t in TOPICS if t not in sil_topics.ROBOT_TOPICS}
             for namespace in namespaces:
-                if not namespace.strip("/") or any(c.isspace() for c in namespace):
+                try:
+                    valid = bool(namespace.strip("/")) and validate_namespace("/" + namespace.strip("/"))
+                except InvalidNamespaceException:
+                    valid = False
+                if not valid:
                     raise ConfigError(self.get_name(), "namespaces", f"{namespace!r} is not a robot namespace "
                                                                      "(e.g. /nimble1)")
                 self.sil_topics.update({sil_topics.in_namespace(t, namespace): t for t in sil_topics.ROBOT_TOPICS})
+        else:
+            self.sil_topics = {self.resolve_topic_name(sil_topics.relative(t)): t for t in TOPICS}
         self.selection = TopicSelection.parse(topics.value, self.get_parameter("regex").value,
                                               self.get_parameter("exclude").value, self.get_name(),
                                               frozenset(self.sil_topics), self.resolve_topic_name)
