@@ -26,6 +26,12 @@ ROBOT_TOPICS = (TOPIC_IMU, TOPIC_GROUND_TRUTH, TOPIC_ACTUATOR_STATE, TOPIC_MOCAP
                 TOPIC_SETPOINT, TOPIC_COMMAND, TOPIC_STATUS)
 
 
+#: A robot's progress in a multi-robot simulation (its arbitrated plant -> the clock node),
+#: under the robot's namespace: the clock's plumbing, not among the recorded SIL topics
+#: (/clock holds what the clock node made of it; docs/architecture.md).
+TOPIC_SIM_TICK = "/sim/tick"
+
+
 def relative(topic: str) -> str:
     """The name a node uses for ``topic``: relative for a robot topic, as is for a global one."""
     return topic.lstrip("/") if topic in ROBOT_TOPICS else topic
@@ -75,9 +81,11 @@ DIAGNOSTICS_QOS = TopicQos("reliable", "transient_local", 10,
                            "a monitor that matches late still gets the last reports (a start-up failure)")
 
 TOPIC_QOS: dict[str, dict[str, TopicQos]] = {
-    "lockstep": {**{t: _LOCKSTEP for t in (TOPIC_CLOCK, *ROBOT_TOPICS)}, TOPIC_DIAGNOSTICS: DIAGNOSTICS_QOS},
-    "realtime": {**{t: _REALTIME_LINK for t in (TOPIC_CLOCK, *ROBOT_TOPICS)}, TOPIC_MOCAP: _REALTIME_LOSSY,
+    "lockstep": {**{t: _LOCKSTEP for t in (TOPIC_CLOCK, *ROBOT_TOPICS, TOPIC_SIM_TICK)},
                  TOPIC_DIAGNOSTICS: DIAGNOSTICS_QOS},
+    # (a multi-robot simulation, the one user of /sim/tick, runs in lockstep only)
+    "realtime": {**{t: _REALTIME_LINK for t in (TOPIC_CLOCK, *ROBOT_TOPICS, TOPIC_SIM_TICK)},
+                 TOPIC_MOCAP: _REALTIME_LOSSY, TOPIC_DIAGNOSTICS: DIAGNOSTICS_QOS},
 }
 
 

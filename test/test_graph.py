@@ -632,6 +632,7 @@ def test_the_qos_table_in_the_docs_is_the_one_the_nodes_use():
     rows = {}
     for line in text.splitlines():
         cells = [c.strip(" `") for c in line.strip().strip("|").split("|")]
+        cells[0] = cells[0].split("`")[0].strip()          # "/sim/tick` (each robot's ...)"
         if len(cells) == 3 and cells[0].startswith("/") and cells[0] in topics.TOPIC_QOS["lockstep"]:
             rows[cells[0]] = cells[1:]
     assert set(rows) == set(topics.TOPIC_QOS["lockstep"]), sorted(rows)
