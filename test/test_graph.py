@@ -667,8 +667,10 @@ def test_a_default_qos_subscriber_gets_the_realtime_imu(tmp_path):
         node.destroy_node()
         rclpy.shutdown()
     assert code == 0, log.getvalue()[-2000:]
-    # from the first ticks on (a reader slower than 512 Hz loses some from its depth-10 queue)
-    assert imu_ticks and min(imu_ticks) < 50 and len(imu_ticks) >= 100, (len(imu_ticks), imu_ticks[:5])
+    # from when it matched to the end (volatile: no history before that; a reader slower than
+    # 512 Hz loses some from its depth-10 queue, none are held back as with transient local)
+    assert imu_ticks and max(imu_ticks) >= 500, (len(imu_ticks), imu_ticks[:5])
+    assert len(imu_ticks) >= 0.3 * (512 - min(imu_ticks)), (len(imu_ticks), min(imu_ticks))
     assert mocap
 
 
