@@ -11,8 +11,11 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 .PHONY: demo test bench clean
 
 # The editable install also builds the interfaces in msg/ (setup.py runs CMake/rosidl; the
-# generated flapping_sil/msg/ lands in the source tree, git-ignored): see docs/messages.md.
-$(BIN)/.installed: requirements.txt constraints.txt pyproject.toml setup.py CMakeLists.txt package.xml $(wildcard msg/*.msg)
+# generated flapping_sil/msg/ lands in the source tree, git-ignored) and the tf2_msgs
+# stand-in in interfaces/ (into the venv): see docs/messages.md.
+INTERFACE_FILES := CMakeLists.txt package.xml $(wildcard msg/*.msg cmake/*.cmake) \
+	$(wildcard interfaces/*/CMakeLists.txt interfaces/*/package.xml interfaces/*/msg/*.msg)
+$(BIN)/.installed: requirements.txt constraints.txt pyproject.toml setup.py $(INTERFACE_FILES)
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found (ROS 2 Kilted wheels need CPython 3.11); set PYTHON=/path/to/python3.11"; exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade "pip>=24"

@@ -12,6 +12,11 @@
     files, ament index entries, CMake config) and include/ trees are installed as data
     files under the environment root, the layout of the ROS 2 message wheels: the
     libraries land in <venv>/lib, where the wheels' bootstrapper puts LD_LIBRARY_PATH.
+- interfaces/tf2_msgs (tf2_msgs/msg/TFMessage, the type of /tf and /tf_static: the ROS 2
+  wheels have no tf2_msgs) is built by its own CMakeLists.txt into the same prefix; its
+  whole generated Python package `tf2_msgs` is installed into site-packages as data files,
+  its lib/ and share/ files like ours. Not built where the environment already has a full
+  tf2_msgs.
 - As before, the ament resource-index marker, the package.xml and the shipped config files
   go under share/, so ament_index finds the package where it looks.
 
@@ -25,6 +30,7 @@ import os
 import shutil
 import subprocess
 import sys
+import sysconfig
 import tempfile
 from pathlib import Path
 
@@ -37,8 +43,10 @@ PACKAGE = "flapping_sil"
 GENERATED_MARK = "# generated from rosidl_generator_py"
 # Installed by setup() itself (below) already; not taken twice from the CMake prefix.
 OWN_DATA = {f"share/{PACKAGE}/package.xml", f"share/ament_index/resource_index/packages/{PACKAGE}"}
-# What CMakeLists.txt reads when it builds the interfaces only.
-INTERFACE_SOURCES = ("CMakeLists.txt", "package.xml", "msg")
+# What the CMakeLists.txt files read when they build the interfaces only.
+INTERFACE_SOURCES = ("CMakeLists.txt", "package.xml", "msg", "cmake", "interfaces")
+# The interface package besides ours: interfaces/tf2_msgs, a stand-in with TFMessage only.
+TF2_MSGS = "tf2_msgs"
 
 
 def tree(folder: str) -> list[tuple[str, list[str]]]:
@@ -124,25 +132,31 @@ class build_interfaces(build_ext):
         for var in ("AMENT_PREFIX_PATH", "CMAKE_PREFIX_PATH"):
             kept = [p for p in env.get(var, "").split(os.pathsep) if p and p not in prefixes]
             env[var] = os.pathsep.join(prefixes + kept)
-        configure = [
-            cmake, "-S", str(source_dir), "-B", str(build_dir),
-            f"-DCMAKE_INSTALL_PREFIX={prefix}",
-            "-DCMAKE_BUILD_TYPE=Release",
-            "-DBUILD_TESTING=OFF",
-            "-DFLAPPING_SIL_INSTALL_PYTHON_PACKAGE=OFF",
-            f"-DPython3_EXECUTABLE={sys.executable}",
-            "-DPython3_FIND_STRATEGY=LOCATION",
-            "-DPython3_FIND_VIRTUALENV=FIRST",
-        ]
+        projects = [(source_dir, build_dir, ["-DFLAPPING_SIL_INSTALL_PYTHON_PACKAGE=OFF"])]
+        extras = [] if _full_tf2_msgs_installed() else [TF2_MSGS]
+        # the environment just checked is where the files go: CMake need not look itself
+        projects += [(source_dir / "interfaces" / name, work / f"build_{name}", ["-DTF2_MSGS_REFUSE_IF_INSTALLED=OFF"])
+                     for name in extras]
         jobs = str(max(1, os.cpu_count() or 1))
-        for command in (configure,
-                        [cmake, "--build", str(build_dir), "--parallel", jobs],
-                        [cmake, "--install", str(build_dir)]):
-            self.announce("running " + " ".join(command), level=2)
-            subprocess.run(command, check=True, env=env)
+        for source, build, options in projects:
+            configure = [
+                cmake, "-S", str(source), "-B", str(build),
+                f"-DCMAKE_INSTALL_PREFIX={prefix}",
+                "-DCMAKE_BUILD_TYPE=Release",
+                "-DBUILD_TESTING=OFF",
+                *options,
+                f"-DPython3_EXECUTABLE={sys.executable}",
+                "-DPython3_FIND_STRATEGY=LOCATION",
+                "-DPython3_FIND_VIRTUALENV=FIRST",
+            ]
+            for command in (configure,
+                            [cmake, "--build", str(build), "--parallel", jobs],
+                            [cmake, "--install", str(build)]):
+                self.announce("running " + " ".join(command), level=2)
+                subprocess.run(command, check=True, env=env)
 
         self._install_python_modules(prefix)
-        self._add_data_files(prefix)
+        self._add_data_files(prefix, extras)
 
     # -- the generated Python modules -> our flapping_sil package --------------------------
     def _install_python_modules(self, prefix: Path) -> None:
@@ -175,7 +189,7 @@ class build_interfaces(build_ext):
             self._outputs[str(destination)] = str(source)
 
     # -- lib/ share/ include/ -> data files under the environment root ---------------------
-    def _add_data_files(self, prefix: Path) -> None:
+    def _add_data_files(self, prefix: Path, extras: list[str]) -> None:
         entries: dict[str, list[str]] = {}
         for top in ("lib", "share", "include"):
             for path in sorted((prefix / top).rglob("*")):
@@ -183,10 +197,23 @@ class build_interfaces(build_ext):
                 if not path.is_file() or str(relative) in OWN_DATA:
                     continue
                 if top == "lib" and relative.parts[1].startswith("python"):
-                    continue  # the Python package: handled above
+                    continue  # the Python packages: ours handled above, the others below
                 if "__pycache__" in relative.parts:
                     continue
                 entries.setdefault(str(relative.parent), []).append(str(path))
+        # Another interface package's generated Python package goes whole (its __init__.py,
+        # msg/, typesupport modules) into this environment's site-packages; its egg-info
+        # is left out: the files belong to this distribution, which uninstalls them.
+        site = Path(sysconfig.get_path("platlib")).relative_to(sysconfig.get_path("data"))
+        for name in extras:
+            inits = sorted(prefix.glob(f"lib*/python*/*-packages/{name}/__init__.py"))
+            if len(inits) != 1:
+                raise SystemExit(f"flapping_sil: generated Python package {name} not found under {prefix}")
+            package = inits[0].parent
+            for path in sorted(package.rglob("*")):
+                if path.is_file() and "__pycache__" not in path.parts:
+                    destination = site / path.relative_to(package.parent).parent
+                    entries.setdefault(str(destination), []).append(str(path))
         # install_data reads distribution.data_files when it runs (after build); extend the
         # same list object so a command finalized earlier sees the additions too.
         data_files = self.distribution.data_files
@@ -202,7 +229,15 @@ class build_interfaces(build_ext):
 
     def get_source_files(self) -> list[str]:
         return ["CMakeLists.txt", "package.xml",
-                *sorted(str(p.relative_to(HERE)) for p in (HERE / "msg").glob("*.msg"))]
+                *sorted(str(p.relative_to(HERE)) for p in (HERE / "msg").glob("*.msg")),
+                *sorted(str(p.relative_to(HERE)) for p in (HERE / "cmake").glob("*.cmake")),
+                *sorted(str(p.relative_to(HERE)) for p in (HERE / "interfaces").rglob("*") if p.is_file())]
+
+
+def _full_tf2_msgs_installed() -> bool:
+    """This environment has a full tf2_msgs already (ours has no TF2Error): building the
+    stand-in would overwrite its files, so it is not built."""
+    return (Path(sysconfig.get_path("data")) / "share" / TF2_MSGS / "msg" / "TF2Error.msg").is_file()
 
 
 def _is_generated(path: Path) -> bool:

@@ -270,3 +270,64 @@ def test_publish_subscribe_between_two_processes(tmp_path):
         assert m.dihedral == 0.01 * k  # float64 end to end: exact
         assert (m.frequency_left, m.frequency_right) == (15.0 + k, 16.0 + k)
         assert (m.header.frame_id, m.header.stamp.sec) == ("base_link", k)
+
+
+# ---------------------------------------------------------------- tf2_msgs (interfaces/tf2_msgs)
+def test_tf2_msgs_stand_in_imports_and_round_trips():
+    """The whole generated package is installed (the ROS 2 wheels have no tf2_msgs): its
+    __init__, msg/ and type support, so rclpy can publish it."""
+    import tf2_msgs
+    from geometry_msgs.msg import TransformStamped
+    from rclpy.serialization import deserialize_message, serialize_message
+    from tf2_msgs.msg import TFMessage
+
+    site = Path(tf2_msgs.__file__).parent
+    assert sorted(p.name for p in site.glob("tf2_msgs_s__rosidl_typesupport_*.so")) == [
+        f"tf2_msgs_s__rosidl_typesupport_{ts}.so" for ts in ("c", "fastrtps_c", "introspection_c")]
+    assert TFMessage.get_fields_and_field_types() == {"transforms": "sequence<geometry_msgs/TransformStamped>"}
+    t = TransformStamped(child_frame_id="nimble1/base_link")
+    t.header.frame_id, t.header.stamp.sec = "nimble1/odom", 3
+    t.transform.translation.z, t.transform.rotation.y = 1.5, 0.25
+    copy = deserialize_message(serialize_message(TFMessage(transforms=[t, TransformStamped()])), TFMessage)
+    assert copy.transforms[0] == t and copy.transforms[1].transform.rotation.w == 1.0
+
+
+def test_tf2_msgs_type_hash_is_the_official_one():
+    """Defined as upstream (geometry_msgs/TransformStamped[] transforms): the RIHS01 hash that
+    rosbags' own Kilted typestore holds for tf2_msgs/msg/TFMessage, so tools that check
+    type hashes (rosbag2, rosbags, ros2 topic) take our /tf as the real one."""
+    from rosbags.typesys import Stores, get_typestore
+
+    share = SHARE.parent / "tf2_msgs"
+    assert (share / "msg" / "TFMessage.msg").read_text() == "geometry_msgs/TransformStamped[] transforms\n"
+    assert (share / "msg" / "TFMessage.msg").read_text() == (ROOT / "interfaces" / "tf2_msgs" / "msg" /
+                                                             "TFMessage.msg").read_text()
+    description = json.loads((share / "msg" / "TFMessage.json").read_text())
+    hashes = {h["type_name"]: h["hash_string"] for h in description["type_hashes"]}
+    official = get_typestore(Stores.ROS2_KILTED)
+    for name in ("tf2_msgs/msg/TFMessage", "geometry_msgs/msg/TransformStamped"):
+        assert hashes[name] == official.hash_rihs01(name), name
+    index = SHARE.parent / "ament_index" / "resource_index"
+    assert (index / "packages" / "tf2_msgs").is_file()
+    assert (index / "rosidl_interfaces" / "tf2_msgs").read_text().split() == ["msg/TFMessage.idl", "msg/TFMessage.msg"]
+
+
+def test_make_reinstalls_when_an_interface_source_changes():
+    """`make`'s install rule depends on every file the interface builds read, tf2_msgs'
+    included (make -W: as if that file had just changed, nothing touched)."""
+    import shutil
+
+    if shutil.which("make") is None or not (ROOT / ".venv" / "bin" / ".installed").is_file():
+        pytest.skip("this checkout's .venv was not made by `make`")
+
+    def reinstalls(changed: str) -> bool:
+        out = subprocess.run(["make", "-n", "-W", changed, ".venv/bin/.installed"], cwd=ROOT,
+                             capture_output=True, text=True, check=True).stdout
+        return "pip install --quiet --no-deps --no-build-isolation -e ." in out
+
+    if reinstalls("README.md"):
+        pytest.skip("the venv is out of date already (a requirement or interface file is newer)")
+    for changed in ("interfaces/tf2_msgs/msg/TFMessage.msg", "interfaces/tf2_msgs/CMakeLists.txt",
+                    "interfaces/tf2_msgs/package.xml", "cmake/wheel_python_includes.cmake", "msg/ActuatorCommand.msg",
+                    "CMakeLists.txt", "setup.py"):
+        assert reinstalls(changed), changed
