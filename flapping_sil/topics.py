@@ -1,12 +1,16 @@
-"""The SIL graph's topic names and history depth: the one definition the nodes, the
-recorder and the offline bag writers (batch export, published-data converter) share.
-No rclpy here, so the numerics side can name topics too.
+"""The SIL graph's topic and frame names and history depths: the one definition the nodes,
+the recorder and the offline bag writers (batch export, published-data converter) share.
+No rclpy here, so the numerics side can name topics and frames too.
 
 The names below are as they resolve for a robot in the root namespace, which is what
 offline bags hold. The nodes use the robot topics relative (:func:`relative`), so
 ``-r __ns:=/nimble1`` moves them to ``/nimble1/imu`` … and several robots share a domain;
-``/clock`` and ``/diagnostics`` stay global, as ROS expects (a namespaced lockstep run
-remaps its ``/clock`` into its namespace: docs/architecture.md)."""
+``/clock``, ``/diagnostics``, ``/tf`` and ``/tf_static`` stay global, as ROS expects (a
+namespaced lockstep run remaps its ``/clock`` into its namespace: docs/architecture.md);
+on /tf a robot's frames carry its namespace instead (:func:`frame_id`)."""
+
+import dataclasses
+import math
 
 TOPIC_CLOCK = "/clock"
 TOPIC_IMU = "/imu"
@@ -18,7 +22,11 @@ TOPIC_SETPOINT = "/pilot/setpoint"
 TOPIC_COMMAND = "/autopilot/actuator_cmd"
 TOPIC_STATUS = "/autopilot/status"
 TOPIC_DIAGNOSTICS = "/diagnostics"
+TOPIC_TF = "/tf"
+TOPIC_TF_STATIC = "/tf_static"
 
+#: Global topics every robot of a domain publishes on (a robot's recorder gets the others' too).
+SHARED_TOPICS = (TOPIC_DIAGNOSTICS, TOPIC_TF, TOPIC_TF_STATIC)
 #: Topics each robot has under its own namespace.
 ROBOT_TOPICS = (TOPIC_IMU, TOPIC_GROUND_TRUTH, TOPIC_ACTUATOR_STATE, TOPIC_MOCAP, TOPIC_MOCAP_TICK,
                 TOPIC_SETPOINT, TOPIC_COMMAND, TOPIC_STATUS)
@@ -35,7 +43,84 @@ def in_namespace(topic: str, namespace: str) -> str:
         return topic
     return f"/{namespace.strip('/')}{topic}" if namespace.strip("/") else topic
 
+#: REP-105 frame names, as in the root namespace: the world frame the plant integrates in
+#: (ENU, flight direction along east), the FLU body frame, the IMU's frame (coincident
+#: with base_link) and the motion-capture world (aligned with odom).
+FRAME_ODOM = "odom"
+FRAME_BASE_LINK = "base_link"
+FRAME_IMU = "imu_link"
+FRAME_MOCAP = "mocap"
+#: Frames each robot has of its own; the mocap world is the lab's, shared by every robot.
+ROBOT_FRAMES = (FRAME_ODOM, FRAME_BASE_LINK, FRAME_IMU)
+ALL_FRAMES = (*ROBOT_FRAMES, FRAME_MOCAP)
+
+
+def frame_id(frame: str, namespace: str = "") -> str:
+    """The frame_id of ``frame`` for a robot in ``namespace``: a robot frame carries the
+    namespace as a prefix (tf2 style, no leading slash: ``nimble1/base_link`` in /nimble1,
+    ``lab/nimble2/odom`` in /lab/nimble2), so several robots share one /tf tree; the
+    shared mocap frame does not move."""
+    if frame not in ALL_FRAMES:
+        raise ValueError(f"{frame!r} is not one of the SIL's frames ({', '.join(ALL_FRAMES)})")
+    prefix = namespace.strip("/")
+    return f"{prefix}/{frame}" if prefix and frame in ROBOT_FRAMES else frame
+
+
+@dataclasses.dataclass(frozen=True)
+class Frames:
+    """The frame_ids one robot's messages carry (:func:`frame_id` of each frame); the
+    defaults are the root namespace's."""
+
+    odom: str = FRAME_ODOM
+    base_link: str = FRAME_BASE_LINK
+    imu_link: str = FRAME_IMU
+    mocap: str = FRAME_MOCAP
+
+    @classmethod
+    def of(cls, namespace: str) -> "Frames":
+        return cls(**{f: frame_id(f, namespace) for f in ALL_FRAMES})
+
+    def __getitem__(self, frame: str) -> str:
+        """The frame_id of ``frame`` (its root-namespace name, e.g. ``base_link``)."""
+        if frame not in ALL_FRAMES:
+            raise KeyError(f"{frame!r} is not one of the SIL's frames ({', '.join(ALL_FRAMES)})")
+        return getattr(self, frame)          # the fields are named after the frames
+
+
+#: (parent, child) of the transforms on /tf_static, both identities: the IMU sits at
+#: base_link, the mocap world is aligned with odom.
+STATIC_TRANSFORMS = ((FRAME_BASE_LINK, FRAME_IMU), (FRAME_MOCAP, FRAME_ODOM))
+#: (parent, child) of the transform on /tf: the ground-truth pose, as on /ground_truth.
+DYNAMIC_TRANSFORM = (FRAME_ODOM, FRAME_BASE_LINK)
+#: /tf rate by default [Hz]: every 4th tick of 512 Hz, a divisor so TF stamps are ticks.
+TF_RATE_HZ = 128.0
+
+
+def tf_every(tf_rate_hz: float, control_rate_hz: float) -> int:
+    """Ticks between /tf messages (0: no /tf); tick k carries one when k is a multiple.
+    The rate must divide the tick rate, so every TF stamp is a tick's."""
+    if tf_rate_hz == 0:
+        return 0
+    ratio = control_rate_hz / tf_rate_hz if tf_rate_hz > 0 else math.nan
+    every = round(ratio) if math.isfinite(ratio) else 0
+    if every < 1 or abs(ratio - every) > 1e-9 * ratio:
+        raise ValueError(f"tf_rate_hz {tf_rate_hz:g} must be 0 (no /tf) or the tick rate {control_rate_hz:g} Hz "
+                         f"divided by a whole number (e.g. {control_rate_hz:g}, {control_rate_hz / 2:g}, "
+                         f"{control_rate_hz / 4:g})")
+    return every
+
+
 #: History depth of the lockstep topics and /clock: a reliable keep-last writer drops its
 #: oldest sample when a slow reader (the recorder, on a busy machine) has not acknowledged
 #: it yet, so this many ticks (8 s at 512 Hz) of lag are allowed before anything is lost.
 LAG_TICKS = 4096
+#: /tf_static: one message holding every static transform, kept for late joiners (tf2's
+#: static broadcaster: reliable, transient local, depth 1).
+TF_STATIC_DEPTH = 1
+
+
+def tf_depth(every: int) -> int:
+    """History depth of /tf when it has a message every ``every`` ticks: tf2 uses 100, but
+    a lockstep plant outruns real time, so the recorder may lag as on the lockstep topics:
+    as many messages as LAG_TICKS ticks hold (1024 at 128 of 512 Hz), never fewer than 100."""
+    return max(100, LAG_TICKS // max(1, every))

@@ -14,7 +14,7 @@ import yaml
 from flapping_sil.bags import cdr
 from flapping_sil.bags.export import (
     ALL_TOPICS, TOPIC_ACTUATOR_STATE, TOPIC_CLOCK, TOPIC_COMMAND, TOPIC_GROUND_TRUTH, TOPIC_IMU, TOPIC_SETPOINT,
-    TOPIC_STATUS, TOPIC_TYPES, ExportError, export_run, run_custom_data,
+    TOPIC_STATUS, TOPIC_TF, TOPIC_TF_STATIC, TOPIC_TYPES, ExportError, export_run, run_custom_data,
 )
 from flapping_sil.bags.reader import iter_decoded, iter_raw, read_metadata, stamp_ns
 from flapping_sil.bags.writer import BagWriteError
@@ -41,6 +41,13 @@ def _export(flown, path: Path, **kw) -> Path:
     return export_run(results, 1, path, **kw)
 
 
+def _counts(n_ticks: int, topics=ALL_TOPICS, tf_every: int = 4) -> dict[str, int]:
+    """Messages per topic of an export of n ticks: one per tick, /tf every tf_every-th
+    (128 Hz of 512 by default), /tf_static once."""
+    special = {TOPIC_TF: len(range(0, n_ticks, tf_every)) if tf_every else 0, TOPIC_TF_STATIC: 1}
+    return {t: special.get(t, n_ticks) for t in topics}
+
+
 def _by_topic(bag: Path) -> dict[str, list]:
     out: dict[str, list] = {}
     for raw, msg in iter_decoded(bag):
@@ -54,10 +61,11 @@ def test_exported_values_decode_to_the_batch_arrays_exactly(flown, tmp_path):
     run = results.run(1)
     n = scenario.n_ticks
     topics = _by_topic(bag)
-    assert set(topics) == set(ALL_TOPICS)
+    assert {t: len(items) for t, items in topics.items()} == _counts(n)
     for topic, items in topics.items():
-        assert len(items) == n, topic
         assert all(raw.type == TOPIC_TYPES[topic] for raw, _ in items)
+        if topic in (TOPIC_TF, TOPIC_TF_STATIC):
+            continue                                # below
         stamps = [(m.clock.sec * 10**9 + m.clock.nanosec) if topic == TOPIC_CLOCK else stamp_ns(m) for _, m in items]
         assert stamps == [round(k / 512 * 1e9) for k in range(n)], topic
         assert all(raw.log_time == raw.publish_time == s for (raw, _), s in zip(items, stamps))
@@ -93,14 +101,35 @@ def test_exported_values_decode_to_the_batch_arrays_exactly(flown, tmp_path):
                                rtol=0, atol=0)
     assert np.ptp(run["pitch_sp"]) > 0 and np.ptp(run["theta"]) > math.radians(5)   # the data moved
 
+    # /tf: odom -> base_link = ground truth, every 4th tick; /tf_static: once, first, identities
+    (raw_static, static), = topics[TOPIC_TF_STATIC]
+    assert raw_static.log_time == 0 and [(t.header.frame_id, t.child_frame_id) for t in static.transforms] == \
+        [("base_link", "imu_link"), ("mocap", "odom")]
+    for t in static.transforms:
+        assert stamp_ns(t) == 0
+        assert [t.transform.translation.x, t.transform.translation.y, t.transform.translation.z] == [0, 0, 0]
+        assert [t.transform.rotation.w, t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z] == \
+            [1, 0, 0, 0]
+    ticks = range(0, n, 4)
+    tfs = [m.transforms for _, m in topics[TOPIC_TF]]
+    assert all(len(t) == 1 for t in tfs)
+    tf = [t[0] for t in tfs]
+    assert {(t.header.frame_id, t.child_frame_id) for t in tf} == {("odom", "base_link")}
+    assert [stamp_ns(t) for t in tf] == [round(k / 512 * 1e9) for k in ticks]
+    assert [raw.log_time for raw, _ in topics[TOPIC_TF]] == [stamp_ns(t) for t in tf]
+    np.testing.assert_array_equal([t.transform.translation.x for t in tf], run["y_pos_x"][::4])
+    np.testing.assert_array_equal([t.transform.translation.z for t in tf], run["y_pos_z"][::4])
+    gt = [m.pose.pose.orientation for _, m in topics[TOPIC_GROUND_TRUTH]][::4]
+    assert [(t.transform.rotation.w, t.transform.rotation.y) for t in tf] == [(q.w, q.y) for q in gt]
+
 
 def test_metadata_counts_and_custom_data(flown, tmp_path):
     scenario, runs, _ = flown
     bag = _export(flown, tmp_path / "bag", custom_data=run_custom_data(runs[1], {"note": "x"}))
     info = read_metadata(bag)
-    assert info["message_count"] == len(ALL_TOPICS) * scenario.n_ticks
+    assert info["message_count"] == sum(_counts(scenario.n_ticks).values())
     assert {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]} == \
-        {t: scenario.n_ticks for t in ALL_TOPICS}
+        _counts(scenario.n_ticks)
     custom = info["custom_data"]
     assert custom["scenario"] == "step_30_nominal" and custom["variant"] == "nominal" and custom["note"] == "x"
     assert json.loads(custom["repeat"]) == 1 and json.loads(custom["seed"]) == runs[1].seed
@@ -121,7 +150,7 @@ def test_rosbags_reads_every_message_with_the_same_values(flown, tmp_path):
     bag = _export(flown, tmp_path / "bag", compression="lz4")
     with AnyReader([bag], default_typestore=cdr.typestore()) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-        assert counts == {t: scenario.n_ticks for t in ALL_TOPICS}
+        assert counts == _counts(scenario.n_ticks)
         cmds = [reader.deserialize(raw, c.msgtype).dihedral
                 for c, _, raw in reader.messages(connections=[c for c in reader.connections if c.topic == TOPIC_COMMAND])]
     np.testing.assert_array_equal(cmds, results["cmd_dihedral_cmd"][1])
@@ -155,13 +184,18 @@ def test_topic_names_types_and_qos_match_the_node_graph():
 
     for topic, type_name in TOPIC_TYPES.items():
         assert TOPICS[topic][1] == type_name
-    for name in ("CLOCK", "IMU", "GROUND_TRUTH", "ACTUATOR_STATE", "SETPOINT", "COMMAND", "STATUS"):
+    for name in ("CLOCK", "IMU", "GROUND_TRUTH", "ACTUATOR_STATE", "SETPOINT", "COMMAND", "STATUS", "TF", "TF_STATIC"):
         # the names a graph in the root namespace records (the nodes use them relative)
         assert getattr(export, f"TOPIC_{name}") == topics.in_namespace("/" + getattr(common, f"TOPIC_{name}").lstrip("/"), "/")
     assert export._LOCKSTEP_QOS["depth"] == common.LOCKSTEP_QOS.depth
     assert (export._LOCKSTEP_QOS["durability"] == "transient_local") == \
         (common.LOCKSTEP_QOS.durability == DurabilityPolicy.TRANSIENT_LOCAL)
     assert common.CLOCK_QOS == common.LOCKSTEP_QOS
+    # /tf as the plant offers it at its default rate, /tf_static as tf2's static broadcaster
+    assert (export._tf_qos(4)["depth"], export._tf_qos(4)["durability"]) == (1024, "volatile")
+    assert (common.TF_QOS.depth, common.TF_QOS.durability) == (1024, DurabilityPolicy.VOLATILE)
+    assert (export._TF_STATIC_QOS["depth"], export._TF_STATIC_QOS["durability"]) == (1, "transient_local")
+    assert (common.TF_STATIC_QOS.depth, common.TF_STATIC_QOS.durability) == (1, DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def test_messages_equal_what_the_nodes_publish(flown, tmp_path):
@@ -172,13 +206,16 @@ def test_messages_equal_what_the_nodes_publish(flown, tmp_path):
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import Imu, JointState
 
+    from tf2_msgs.msg import TFMessage
+
     from flapping_sil.msg import ActuatorCommand, AutopilotStatus, PilotSetpoint
     from flapping_sil.nodes import common, convert
 
     scenario, runs, results = flown
     bag = _export(flown, tmp_path / "bag", topics=[t for t in ALL_TOPICS if t != TOPIC_CLOCK])
     classes = {TOPIC_IMU: Imu, TOPIC_GROUND_TRUTH: Odometry, TOPIC_ACTUATOR_STATE: JointState,
-               TOPIC_COMMAND: ActuatorCommand, TOPIC_SETPOINT: PilotSetpoint, TOPIC_STATUS: AutopilotStatus}
+               TOPIC_COMMAND: ActuatorCommand, TOPIC_SETPOINT: PilotSetpoint, TOPIC_STATUS: AutopilotStatus,
+               TOPIC_TF: TFMessage, TOPIC_TF_STATIC: TFMessage}
     rows: dict[str, list] = {}
     for m in iter_raw(bag):
         rows.setdefault(m.topic, []).append(deserialize_message(m.data, classes[m.topic]))
@@ -208,6 +245,9 @@ def test_messages_equal_what_the_nodes_publish(flown, tmp_path):
         }
         for topic, msg in expected.items():
             assert rows[topic][k] == msg, (topic, k)
+        if k % 4 == 0:
+            assert rows[TOPIC_TF][k // 4] == convert.tf_message(y, stamp), k
+    assert rows[TOPIC_TF_STATIC] == [convert.tf_static_message(common.stamp_of_tick(0, 1 / 512))]
 
 
 # ------------------------------------------------------------------------ errors
@@ -226,6 +266,8 @@ def test_bad_requests_fail_clearly(flown, tmp_path):
         export_run(results, 0, tmp_path / "e", attitude_source=src, custom_data={"repeat": 1})
     with pytest.raises(ExportError, match="every"):
         export_run(results, 0, tmp_path / "f", attitude_source=src, every=0)
+    with pytest.raises(ExportError, match="tf_rate_hz 100 must be 0 .no /tf. or the tick rate 512 Hz divided"):
+        export_run(results, 0, tmp_path / "g", attitude_source=src, tf_rate_hz=100.0)
     assert not any(tmp_path.iterdir()), "a refused export must not leave a bag behind"
     (tmp_path / "exists").mkdir()
     with pytest.raises(BagWriteError, match="already exists"):
@@ -266,7 +308,7 @@ def test_delayed_commands_cannot_be_exported_as_published(flown, tmp_path):
         export_run(delayed, 0, tmp_path / "a", attitude_source="mocap")
     bag = export_run(delayed, 0, tmp_path / "b", attitude_source="mocap",
                      topics=[t for t in ALL_TOPICS if t != TOPIC_COMMAND])
-    assert sum(1 for _ in iter_raw(bag)) == 64 * (len(ALL_TOPICS) - 1)
+    assert sum(1 for _ in iter_raw(bag)) == sum(_counts(64, [t for t in ALL_TOPICS if t != TOPIC_COMMAND]).values())
 
 
 def test_a_graph_recording_and_the_export_of_the_same_run_agree(tmp_path):
@@ -293,12 +335,14 @@ def test_a_graph_recording_and_the_export_of_the_same_run_agree(tmp_path):
     def messages(bag):
         out: dict[tuple[str, int], object] = {}
         for raw, msg in iter_decoded(bag, ALL_TOPICS):
-            stamp = (msg.clock.sec * 10**9 + msg.clock.nanosec) if raw.topic == TOPIC_CLOCK else stamp_ns(msg)
+            stamp = (msg.clock.sec * 10**9 + msg.clock.nanosec) if raw.topic == TOPIC_CLOCK \
+                else stamp_ns(msg.transforms[0]) if raw.topic in (TOPIC_TF, TOPIC_TF_STATIC) else stamp_ns(msg)
+            assert (raw.topic, stamp) not in out, (raw.topic, stamp)
             out[(raw.topic, stamp)] = msg
         return out
 
     graph, ours = messages(tmp_path / "graph"), messages(exported)
-    assert set(graph) == set(ours) and len(ours) == len(ALL_TOPICS) * scenario.n_ticks
+    assert set(graph) == set(ours) and len(ours) == sum(_counts(scenario.n_ticks).values())
     for key, msg in ours.items():
         _assert_same(msg, graph[key], key)
 
@@ -310,6 +354,10 @@ def _assert_same(a, b, where) -> None:
             _assert_same(getattr(a, name), getattr(b, name), (*where, name))
     elif isinstance(a, (list, tuple)) and a and isinstance(a[0], float):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, err_msg=str(where))
+    elif isinstance(a, list) and a and hasattr(a[0], "__dict__"):       # /tf's transforms
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            _assert_same(x, y, (*where, i))
     elif isinstance(a, float):
         assert a == pytest.approx(b, abs=1e-9), where
     else:

@@ -461,12 +461,18 @@ def test_exported_run_bags_read_completely_everywhere(flown: tuple, tmp_path: Pa
                      custom_data=run_custom_data(runs[0]), **options)
     got = check_all_fields_everywhere(bag)
     n = scenario.n_ticks
-    assert {t: len(v) for t, v in got.items()} == {t: n for t in ALL_TOPICS}
+    # one message a tick; /tf every 4th (the plant's 128 Hz), /tf_static once
+    assert {t: len(v) for t, v in got.items()} == {**{t: n for t in ALL_TOPICS}, "/tf": len(range(0, n, 4)),
+                                                   "/tf_static": 1}
     assert listed_types(bag) == TOPIC_TYPES
     want_stamps = [round(k / 512 * 1e9) for k in range(n)]
     assert [field(m, "clock.sec") * 10**9 + field(m, "clock.nanosec") for m in got["/clock"]] == want_stamps
-    assert all(stamps(got[t]) == want_stamps for t in ALL_TOPICS if t != "/clock")
+    assert all(stamps(got[t]) == want_stamps for t in ALL_TOPICS if t not in ("/clock", "/tf", "/tf_static"))
     run = results.run(0)
+    tf = [field(m, "transforms")[0] for m in got["/tf"]]
+    assert stamps(tf) == want_stamps[::4]
+    assert [field(t, "transform.translation.z") for t in tf] == list(run["y_pos_z"][::4])
+    assert len(field(got["/tf_static"][0], "transforms")) == 2
     assert [field(m, "pose.pose.position.z") for m in got["/ground_truth"]] == list(run["y_pos_z"])
     assert [field(m, "angular_velocity.y") for m in got["/imu"]] == list(run["gyro_y"])
     assert [field(m, "position")[0] for m in got["/actuator_state"]] == list(run["dihedral"])

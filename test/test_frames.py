@@ -57,3 +57,56 @@ def test_quaternion_is_a_pure_pitch_rotation():
     w, x, y, z = pitch_to_quaternion(0.7)
     assert (x, z) == (0.0, 0.0) and math.isclose(w * w + y * y, 1.0, rel_tol=1e-15)
     assert math.isclose(2.0 * math.atan2(y, w), 0.7, rel_tol=1e-15)
+
+
+# ------------------------------------------------------------------ frame names (topics.py)
+def test_robot_frames_carry_the_namespace_and_the_mocap_world_does_not():
+    import pytest
+
+    from flapping_sil import topics
+
+    assert [topics.frame_id(f, "/") for f in topics.ALL_FRAMES] == ["odom", "base_link", "imu_link", "mocap"]
+    assert [topics.frame_id(f, "") for f in topics.ALL_FRAMES] == ["odom", "base_link", "imu_link", "mocap"]
+    assert [topics.frame_id(f, "/nimble1") for f in topics.ALL_FRAMES] == \
+        ["nimble1/odom", "nimble1/base_link", "nimble1/imu_link", "mocap"]
+    assert topics.frame_id("base_link", "/lab/nimble2/") == "lab/nimble2/base_link"   # tf2: no leading slash
+    assert topics.Frames.of("/nimble1") == topics.Frames("nimble1/odom", "nimble1/base_link", "nimble1/imu_link",
+                                                         "mocap")
+    assert topics.Frames.of("/") == topics.Frames() and topics.Frames.of("/nimble1")["imu_link"] == "nimble1/imu_link"
+    with pytest.raises(ValueError, match="'map' is not one of the SIL's frames"):
+        topics.frame_id("map", "/nimble1")
+    with pytest.raises(KeyError, match="'world'"):
+        topics.Frames()["world"]
+
+
+def test_every_message_of_a_namespaced_robot_names_its_own_frames():
+    from flapping_sil import topics
+
+    frames = topics.Frames.of("/nimble1")
+    y = np.zeros(out.N_RIGID_BODY_OUTPUTS)
+    y[out.OUT_POS_X], y[out.OUT_POS_Z], y[out.OUT_PITCH] = 1.25, -0.5, 0.3
+    assert convert.imu_message(np.zeros(6), Time(), frames).header.frame_id == "nimble1/imu_link"
+    truth = convert.ground_truth_message(y, Time(), frames)
+    assert (truth.header.frame_id, truth.child_frame_id) == ("nimble1/odom", "nimble1/base_link")
+    mocap = convert.mocap_message(MocapSample(0, 0.0, 0.0, np.zeros(MOCAP_N_OUT)), Time(), MocapParams(), frames)
+    assert (mocap.header.frame_id, mocap.child_frame_id) == ("mocap", "nimble1/base_link")
+    (tf,) = convert.tf_message(y, Time(sec=2), frames).transforms
+    assert (tf.header.frame_id, tf.child_frame_id, tf.header.stamp.sec) == ("nimble1/odom", "nimble1/base_link", 2)
+    assert (tf.transform.translation.x, tf.transform.translation.z) == (1.25, -0.5)
+    assert tf.transform.rotation == truth.pose.pose.orientation       # the pose of /ground_truth
+    static = convert.tf_static_message(Time(), frames).transforms
+    assert [(t.header.frame_id, t.child_frame_id) for t in static] == \
+        [("nimble1/base_link", "nimble1/imu_link"), ("mocap", "nimble1/odom")]
+    assert all(t.transform.rotation.w == 1.0 and t.transform.translation.x == 0.0 for t in static)
+
+
+def test_tf_rate_must_be_a_whole_divisor_of_the_tick_rate():
+    import pytest
+
+    from flapping_sil import topics
+
+    assert [topics.tf_every(r, 512.0) for r in (512.0, 256.0, 128.0, 1.0, 0.0)] == [1, 2, 4, 512, 0]
+    for bad in (100.0, 1024.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="must be 0 .no /tf. or the tick rate 512 Hz divided by a whole number"):
+            topics.tf_every(bad, 512.0)
+    assert topics.tf_depth(4) == 1024 and topics.tf_depth(1) == 4096 and topics.tf_depth(512) == 100

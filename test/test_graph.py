@@ -539,13 +539,74 @@ def test_two_namespaced_runs_share_a_domain_without_crosstalk(tmp_path):
     for ns, job in jobs.items():
         assert job.get("code") == 0, job["log"].getvalue()[-3000:]
         names = {t["topic_metadata"]["name"] for t in read_metadata(job["bag"])["topics_with_message_count"]}
-        assert names == {topics.in_namespace(t, ns) for t in topics.ROBOT_TOPICS} | {f"{ns}/clock", "/diagnostics"}
+        assert names == {topics.in_namespace(t, ns) for t in topics.ROBOT_TOPICS} | {f"{ns}/clock", *topics.SHARED_TOPICS}
+        # /tf is global: each bag holds its own robot's transforms, every 4th tick, under its prefix
+        # (and whatever of the other robot's the logger overheard while both flew)
+        own = [t for _, m in iter_decoded(job["bag"], ["/tf"]) for t in m.transforms
+               if t.header.frame_id == f"{ns[1:]}/odom"]
+        assert [common.tick_of_stamp(t.header.stamp, 1 / 512) for t in own] == list(range(0, n, 4))
+        assert {t.child_frame_id for t in own} == {f"{ns[1:]}/base_link"}
+        assert {m.header.frame_id for _, m in iter_decoded(job["bag"], [f"{ns}/imu"])} == {f"{ns[1:]}/imu_link"}
         truth = {common.tick_of_stamp(m.header.stamp, 1 / 512): quaternion_to_pitch(
                  m.pose.pose.orientation.w, 0.0, m.pose.pose.orientation.y, 0.0)
                  for _, m in iter_decoded(job["bag"], [f"{ns}/ground_truth"])}
         assert sorted(truth) == list(range(n))
         batch = simulate([runs[job["run"]]], n, scenario.settings(), progress=False)
         assert np.max(np.abs(np.array([truth[k] for k in range(n)]) - batch["theta"][0])) < 1e-9
+
+
+def test_tf_recorded_by_run_reads_back_with_rosbags(tmp_path):
+    """`flapping-sil run --namespace nimble1 --bag`, read by rosbags with its own Kilted types:
+    /tf and /tf_static are tf2_msgs/msg/TFMessage with the official type hash; odom -> base_link
+    is the ground-truth pose at the same stamps, every 4th tick (128 Hz); the static
+    transforms are there once; the robot's frames carry its namespace, the mocap world not."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from flapping_sil.bags.reader import read_metadata
+    from flapping_sil.cli.main import main
+
+    path = short_scenario(tmp_path, duration=1.0)
+    bag = tmp_path / "bag"
+    assert main(["run", str(path), "--bag", str(bag), "--namespace", "nimble1"]) == 0
+    n = load_scenario(path).n_ticks
+    store = get_typestore(Stores.ROS2_KILTED)
+    official = store.hash_rihs01("tf2_msgs/msg/TFMessage")
+    listed = {t["topic_metadata"]["name"]: t["topic_metadata"] for t in read_metadata(bag)["topics_with_message_count"]}
+    for topic in ("/tf", "/tf_static"):
+        assert listed[topic]["type"] == "tf2_msgs/msg/TFMessage"
+        assert listed[topic]["type_description_hash"] == official
+    wanted = {"/tf", "/tf_static", "/nimble1/ground_truth", "/nimble1/imu", "/nimble1/mocap/odometry"}
+    got: dict[str, list] = {t: [] for t in wanted}
+    with Reader(bag) as reader:
+        assert {c.msgtype for c in reader.connections if c.topic in ("/tf", "/tf_static")} == {"tf2_msgs/msg/TFMessage"}
+        for conn, _, raw in reader.messages(connections=[c for c in reader.connections if c.topic in wanted]):
+            got[conn.topic].append(store.deserialize_cdr(raw, conn.msgtype))
+
+    def tick(stamp) -> int:
+        return round((stamp.sec * 10**9 + stamp.nanosec) / (1e9 / 512))
+
+    (static,) = got["/tf_static"]
+    assert [(t.header.frame_id, t.child_frame_id) for t in static.transforms] == \
+        [("nimble1/base_link", "nimble1/imu_link"), ("mocap", "nimble1/odom")]
+    for t in static.transforms:
+        r, v = t.transform.rotation, t.transform.translation
+        assert (r.w, r.x, r.y, r.z, v.x, v.y, v.z) == (1, 0, 0, 0, 0, 0, 0)
+    truth = {tick(m.header.stamp): m for m in got["/nimble1/ground_truth"]}
+    assert sorted(truth) == list(range(n))
+    assert {(m.header.frame_id, m.child_frame_id) for m in truth.values()} == {("nimble1/odom", "nimble1/base_link")}
+    assert all(len(m.transforms) == 1 for m in got["/tf"])
+    tf = {tick(m.transforms[0].header.stamp): m.transforms[0] for m in got["/tf"]}
+    assert sorted(tf) == list(range(0, n, 4)) and len(got["/tf"]) == len(tf)
+    for k, t in tf.items():
+        assert (t.header.frame_id, t.child_frame_id) == ("nimble1/odom", "nimble1/base_link")
+        p, q = truth[k].pose.pose.position, truth[k].pose.pose.orientation
+        v, r = t.transform.translation, t.transform.rotation
+        assert (v.x, v.y, v.z, r.w, r.x, r.y, r.z) == (p.x, p.y, p.z, q.w, q.x, q.y, q.z), k
+    assert max(abs(t.transform.translation.x) for t in tf.values()) > 0     # it flew
+    assert {m.header.frame_id for m in got["/nimble1/imu"]} == {"nimble1/imu_link"}
+    assert {(m.header.frame_id, m.child_frame_id) for m in got["/nimble1/mocap/odometry"]} == \
+        {("mocap", "nimble1/base_link")}
 
 
 def test_a_bad_namespace_is_refused_before_anything_starts():

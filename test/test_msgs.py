@@ -331,3 +331,22 @@ def test_make_reinstalls_when_an_interface_source_changes():
                     "interfaces/tf2_msgs/package.xml", "cmake/wheel_python_includes.cmake", "msg/ActuatorCommand.msg",
                     "CMakeLists.txt", "setup.py"):
         assert reinstalls(changed), changed
+
+
+def test_tf2_msgs_stand_in_refuses_to_shadow_an_installed_tf2_msgs(tmp_path):
+    """Built by colcon over a ROS 2 install that has tf2_msgs, the stand-in (TFMessage only)
+    would hide the installed package's other interfaces: CMake stops at once, saying why."""
+    import shutil
+
+    cmake = shutil.which("cmake")
+    if cmake is None:
+        pytest.skip("no cmake on PATH")
+    underlay = tmp_path / "opt_ros"
+    (underlay / "share" / "tf2_msgs" / "msg").mkdir(parents=True)
+    (underlay / "share" / "tf2_msgs" / "msg" / "TF2Error.msg").write_text("uint8 NO_ERROR=0\n")
+    env = {**os.environ, "AMENT_PREFIX_PATH": f"{underlay}:{sys.prefix}", "CMAKE_PREFIX_PATH": sys.prefix}
+    proc = subprocess.run([cmake, "-S", str(ROOT / "interfaces" / "tf2_msgs"), "-B", str(tmp_path / "build")],
+                          capture_output=True, text=True, env=env, timeout=120)
+    said = " ".join(proc.stderr.split())                     # CMake wraps its messages
+    assert proc.returncode != 0
+    assert f"tf2_msgs is already installed in {underlay}: use that one" in said and "shadow" in said, said

@@ -348,6 +348,11 @@ def test_a_recorder_that_starts_late_is_waited_for(tmp_path):
              sil_topics.TOPIC_SETPOINT: [m.tick for _, m in iter_decoded(bag, [sil_topics.TOPIC_SETPOINT])],
              sil_topics.TOPIC_MOCAP_TICK: [int(m.data[0]) for _, m in iter_decoded(bag, [sil_topics.TOPIC_MOCAP_TICK])]}
     assert all(t == list(range(n_ticks)) for t in ticks.values()), {k: t[:5] for k, t in ticks.items()}
+    # /tf_static went out when the plant started, 3 s before the logger: transient local, it is
+    # still recorded, once; /tf (volatile) has every one of its ticks, as the plant waited for the match
+    assert counts[sil_topics.TOPIC_TF_STATIC] == 1
+    tf = [common.tick_of_stamp(m.transforms[0].header.stamp, 1 / 512) for _, m in iter_decoded(bag, [sil_topics.TOPIC_TF])]
+    assert tf == list(range(0, n_ticks, 4))
 
 
 # -- write failures: reported, never silent ----------------------------------------------------------

@@ -27,7 +27,8 @@ from flapping_sil.bags import cdr
 from flapping_sil.bags.nimble_structs import (DataverseError, FileRuns, ImportOptions, Run, Stream,
                                               attitude_quaternion, interpolate_angle, read_file)
 from flapping_sil.bags.writer import COMPRESSIONS, BagWriter, BagWriteError, qos_profile
-from flapping_sil.topics import LAG_TICKS, TOPIC_ACTUATOR_STATE, TOPIC_IMU, TOPIC_MOCAP, TOPIC_SETPOINT
+from flapping_sil.topics import (FRAME_BASE_LINK, FRAME_IMU, FRAME_MOCAP, LAG_TICKS, TOPIC_ACTUATOR_STATE, TOPIC_IMU,
+                                 TOPIC_MOCAP, TOPIC_SETPOINT)
 
 __all__ = ["DataverseError", "ImportOptions", "ImportReport", "RunBag", "TOPICS", "import_dataverse", "write_run"]
 
@@ -40,7 +41,6 @@ TOPICS = {TOPIC_MOCAP: "nav_msgs/msg/Odometry", TOPIC_IMU: "sensor_msgs/msg/Imu"
           TOPIC_RAW_COMMANDS: "sensor_msgs/msg/JointState"}
 # As the SIL's logger records the lockstep topics, so a replay offers the same QoS.
 QOS = qos_profile(depth=LAG_TICKS, durability="transient_local")
-MOCAP_FRAME, BODY_FRAME, IMU_FRAME = "mocap", "base_link", "imu_link"
 MODE_CLOSED_LOOP = 0
 CONTROL_RATE_HZ = 512.0   # Paparazzi main loop (Kajak et al. 2019 §4.1): PilotSetpoint.tick
 
@@ -175,7 +175,7 @@ def _odometry(s: Stream) -> Iterable[tuple[int, bytes]]:
                        orientation=_quaternion(v["qw"][i], v["qx"][i], v["qy"][i], v["qz"][i]))
         twist = cdr.new("geometry_msgs/msg/Twist", linear=_vector3(v["u"][i], v["v"][i], v["w"][i]),
                         angular=_vector3(v["p"][i], v["q"][i], v["r"][i]))
-        msg = cdr.new("nav_msgs/msg/Odometry", header=_header(t_ns, MOCAP_FRAME), child_frame_id=BODY_FRAME,
+        msg = cdr.new("nav_msgs/msg/Odometry", header=_header(t_ns, FRAME_MOCAP), child_frame_id=FRAME_BASE_LINK,
                       pose=cdr.new("geometry_msgs/msg/PoseWithCovariance", pose=pose, covariance=zeros),
                       twist=cdr.new("geometry_msgs/msg/TwistWithCovariance", twist=twist, covariance=zeros))
         yield t_ns, cdr.serialize(msg)
@@ -216,7 +216,7 @@ def _imu(run: Run, axes: str, notes: dict[str, str], skipped: dict[str, int]) ->
         t_ns = _stamp_ns(ti)
         rates = ((run.rates.values["p"][i], run.rates.values["q"][i], run.rates.values["r"][i])
                  if run.rates is not None else (0.0, 0.0, 0.0))
-        msg = cdr.new("sensor_msgs/msg/Imu", header=_header(t_ns, IMU_FRAME),
+        msg = cdr.new("sensor_msgs/msg/Imu", header=_header(t_ns, FRAME_IMU),
                       orientation=_quaternion(qw[i], qx[i], qy[i], qz[i]) if valid[i] else _quaternion(1, 0, 0, 0),
                       orientation_covariance=np.zeros(9) if valid[i] else unknown,
                       angular_velocity=_vector3(*rates),
@@ -250,7 +250,7 @@ def _setpoints(run: Run, notes: dict[str, str], skipped: dict[str, int], warning
     out = []
     for ti, p, fi in zip(t, pitch, freq):
         t_ns = _stamp_ns(ti)
-        msg = cdr.new("flapping_sil/msg/PilotSetpoint", header=_header(t_ns, BODY_FRAME), mode=MODE_CLOSED_LOOP,
+        msg = cdr.new("flapping_sil/msg/PilotSetpoint", header=_header(t_ns, FRAME_BASE_LINK), mode=MODE_CLOSED_LOOP,
                       pitch=float(p), dihedral=0.0, frequency=float(fi), tick=int(round(ti * CONTROL_RATE_HZ)))
         out.append((t_ns, cdr.serialize(msg)))
     return out

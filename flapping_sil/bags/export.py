@@ -2,8 +2,9 @@
 
 The bag holds the SIL's topics with the types, frames and field values the node graph
 publishes for the same run (flapping_sil/nodes/convert.py, plant_node.py, pilot_node.py,
-autopilot_node.py), one message per recorded tick, so a batch run and a graph recording
-read the same. Stamps are sim time (tick k at k/rate, to the nanosecond, as
+autopilot_node.py), one message per recorded tick (/tf: on the ticks the plant sends it,
+``tf_rate_hz``; /tf_static: once, first), so a batch run and a graph recording read the
+same. Stamps are sim time (tick k at k/rate, to the nanosecond, as
 ``nodes.common.stamp_of_tick``); log time = publish time = stamp, since there is no
 transport in between. The run's scenario, variant, repeat, seed and parameters go to
 metadata.yaml ``custom_data`` (string values, as rosbag2 stores them).
@@ -26,17 +27,21 @@ from flapping_sil.bags import cdr
 from flapping_sil.bags.writer import BagWriter, qos_profile
 from flapping_sil.engine.results import Results
 from flapping_sil.frames import pitch_to_quaternion
-from flapping_sil.topics import (LAG_TICKS, TOPIC_ACTUATOR_STATE, TOPIC_CLOCK, TOPIC_COMMAND, TOPIC_GROUND_TRUTH,
-                                 TOPIC_IMU, TOPIC_SETPOINT, TOPIC_STATUS)
+from flapping_sil.topics import (DYNAMIC_TRANSFORM, FRAME_BASE_LINK, FRAME_IMU, FRAME_ODOM, LAG_TICKS,
+                                 STATIC_TRANSFORMS, TF_RATE_HZ, TF_STATIC_DEPTH, TOPIC_ACTUATOR_STATE, TOPIC_CLOCK,
+                                 TOPIC_COMMAND, TOPIC_GROUND_TRUTH, TOPIC_IMU, TOPIC_SETPOINT, TOPIC_STATUS,
+                                 TOPIC_TF, TOPIC_TF_STATIC, tf_depth, tf_every)
 
 if TYPE_CHECKING:
     from flapping_sil.engine.batch import RunSpec
 
 TOPIC_TYPES: dict[str, str] = {
+    TOPIC_TF_STATIC: "tf2_msgs/msg/TFMessage",
     TOPIC_CLOCK: "rosgraph_msgs/msg/Clock",
     TOPIC_IMU: "sensor_msgs/msg/Imu",
     TOPIC_GROUND_TRUTH: "nav_msgs/msg/Odometry",
     TOPIC_ACTUATOR_STATE: "sensor_msgs/msg/JointState",
+    TOPIC_TF: "tf2_msgs/msg/TFMessage",
     TOPIC_SETPOINT: "flapping_sil/msg/PilotSetpoint",
     TOPIC_COMMAND: "flapping_sil/msg/ActuatorCommand",
     TOPIC_STATUS: "flapping_sil/msg/AutopilotStatus",
@@ -44,13 +49,15 @@ TOPIC_TYPES: dict[str, str] = {
 ALL_TOPICS = tuple(TOPIC_TYPES)
 
 # Offered QoS as the logger records it: the lockstep topics and /clock are reliable,
-# transient local and LAG_TICKS deep (common.LOCKSTEP_QOS, common.CLOCK_QOS).
+# transient local and LAG_TICKS deep (common.LOCKSTEP_QOS, common.CLOCK_QOS); /tf and
+# /tf_static as tf2 offers them (common.tf_qos, common.TF_STATIC_QOS).
 _LOCKSTEP_QOS = qos_profile(depth=LAG_TICKS, durability="transient_local")
+_TF_STATIC_QOS = qos_profile(depth=TF_STATIC_DEPTH, durability="transient_local")
 
-# Frames as in flapping_sil/nodes/convert.py.
-WORLD_FRAME = "odom"
-BODY_FRAME = "base_link"
-IMU_FRAME = "imu_link"
+
+def _tf_qos(every: int) -> dict[str, Any]:
+    return qos_profile(depth=tf_depth(every))
+
 ATTITUDE_SOURCES = ("truth", "mocap", "estimator")
 
 # Batch signals each topic is made of (Results names).
@@ -60,6 +67,8 @@ _SIGNALS: dict[str, tuple[str, ...]] = {
     TOPIC_GROUND_TRUTH: ("y_pos_x", "y_pos_y", "y_pos_z", "y_pitch", "y_vel_u", "y_vel_v", "y_vel_w",
                          "y_rate_p", "y_rate_q", "y_rate_r"),
     TOPIC_ACTUATOR_STATE: ("dihedral", "dihedral_rate", "flap_phase", "freq_left", "freq_right"),
+    TOPIC_TF: ("y_pos_x", "y_pos_y", "y_pos_z", "y_pitch"),
+    TOPIC_TF_STATIC: (),
     TOPIC_SETPOINT: ("mode", "pitch_sp", "dihedral_sp", "freq_sp"),
     TOPIC_COMMAND: ("cmd_dihedral_cmd", "cmd_freq_cmd_left", "cmd_freq_cmd_right"),
     TOPIC_STATUS: ("pitch_sp", "theta_ref", "q_ref", "a_ref", "theta_meas", "q_meas", "cmd_raw",
@@ -88,7 +97,7 @@ def run_custom_data(run: RunSpec, extra: Mapping[str, Any] | None = None) -> dic
 def export_run(results: Results, index: int, bag: str | Path, *, attitude_source: str,
                topics: Iterable[str] = ALL_TOPICS, compression: str = "zstd",
                custom_data: Mapping[str, str] | None = None, control_rate_hz: float | None = None,
-               every: int = 1, chunk_size: int = 1024 * 1024) -> Path:
+               every: int = 1, chunk_size: int = 1024 * 1024, tf_rate_hz: float = TF_RATE_HZ) -> Path:
     """Write run ``index`` of ``results`` to the new bag folder ``bag``; returns its path.
 
     Args:
@@ -105,11 +114,13 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
         every: write every n-th recorded sample only (4: 128 Hz of a 512 Hz run) — a
             recording at a lower rate, e.g. for small reference bags.
         chunk_size: MCAP chunk size [bytes].
+        tf_rate_hz: /tf on the ticks the plant node sends it at this rate (its
+            ``tf_rate_hz``: the tick rate over a whole number; 0 = no /tf message).
 
     Raises:
         ExportError: unknown topic or attitude source, run index out of range, a signal
             missing from the results, non-finite values, a command delay the recording
-            cannot represent, or non-string custom data.
+            cannot represent, non-string custom data, or a /tf rate the plant refuses.
         flapping_sil.bags.writer.BagWriteError: ``bag`` exists or cannot be written.
     """
     topics = tuple(dict.fromkeys(topics))
@@ -138,6 +149,10 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
     if rate is None or not (math.isfinite(rate) and rate > 0):
         raise ExportError(f"the tick rate is unknown (results without settings, e.g. loaded from .npz) or "
                           f"invalid ({rate!r}): pass control_rate_hz=")
+    try:
+        tf_ticks = tf_every(tf_rate_hz, rate)
+    except ValueError as exc:
+        raise ExportError(str(exc)) from None
     run = results.run(int(index))
     run = {name: values[::every] for name, values in run.items()}
     signals = _signals(run, topics, results.names)
@@ -150,13 +165,18 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
     # chunks compress best
     writer = BagWriter(Path(bag), chunk_size=chunk_size, compression=compression, flush_interval_s=0.0,
                        custom_data=custom)
+    qos = {TOPIC_TF: _tf_qos(tf_ticks), TOPIC_TF_STATIC: _TF_STATIC_QOS}
     try:
         for topic in topics:
-            writer.add_topic(topic, TOPIC_TYPES[topic], [_LOCKSTEP_QOS])
-        makers = [(topic, _MAKERS[topic]) for topic in ALL_TOPICS if topic in topics]  # the graph's order
+            writer.add_topic(topic, TOPIC_TYPES[topic], [qos.get(topic, _LOCKSTEP_QOS)])
+        if TOPIC_TF_STATIC in topics:          # the plant sends it once, before tick 0, stamped tick 0
+            writer.write(TOPIC_TF_STATIC, cdr.serialize(_tf_static(cdr.stamp(0))), stamps[0], stamps[0])
+        makers = [(topic, _MAKERS[topic]) for topic in ALL_TOPICS if topic in topics and topic in _MAKERS]
         for i, (ns, tick) in enumerate(zip(stamps, ticks)):
             stamp = cdr.stamp(ns)
-            for topic, make in makers:
+            for topic, make in makers:              # the graph's order
+                if topic == TOPIC_TF and (not tf_ticks or tick % tf_ticks):
+                    continue
                 msg = make(signals, i, stamp, tick, attitude_source)
                 writer.write(topic, cdr.serialize(msg), ns, ns)
     finally:
@@ -201,24 +221,47 @@ def _imu(s: Mapping[str, np.ndarray], i: int, stamp: Any, tick: int, source: str
     # orientation keeps the message default (identity quaternion)
     cov = np.zeros(9)
     cov[0] = -1.0
-    return cdr.new("sensor_msgs/msg/Imu", header=_header(stamp, IMU_FRAME),
+    return cdr.new("sensor_msgs/msg/Imu", header=_header(stamp, FRAME_IMU),
                    orientation=cdr.new("geometry_msgs/msg/Quaternion", w=1.0), orientation_covariance=cov,
                    angular_velocity=_vector3(s["gyro_x"][i], s["gyro_y"][i], s["gyro_z"][i]),
                    linear_acceleration=_vector3(s["accel_x"][i], s["accel_y"][i], s["accel_z"][i]))
 
 
-def _ground_truth(s: Mapping[str, np.ndarray], i: int, stamp: Any, tick: int, source: str) -> Any:
+def _attitude(s: Mapping[str, np.ndarray], i: int) -> Any:
     qw, qx, qy, qz = pitch_to_quaternion(float(s["y_pitch"][i]))
+    return cdr.new("geometry_msgs/msg/Quaternion", x=qx, y=qy, z=qz, w=qw)
+
+
+def _ground_truth(s: Mapping[str, np.ndarray], i: int, stamp: Any, tick: int, source: str) -> Any:
     pose = cdr.new("geometry_msgs/msg/Pose",
                    position=cdr.new("geometry_msgs/msg/Point", x=float(s["y_pos_x"][i]), y=float(s["y_pos_y"][i]),
                                     z=float(s["y_pos_z"][i])),
-                   orientation=cdr.new("geometry_msgs/msg/Quaternion", x=qx, y=qy, z=qz, w=qw))
+                   orientation=_attitude(s, i))
     twist = cdr.new("geometry_msgs/msg/Twist",
                     linear=_vector3(s["y_vel_u"][i], s["y_vel_v"][i], s["y_vel_w"][i]),
                     angular=_vector3(s["y_rate_p"][i], s["y_rate_q"][i], s["y_rate_r"][i]))
-    return cdr.new("nav_msgs/msg/Odometry", header=_header(stamp, WORLD_FRAME), child_frame_id=BODY_FRAME,
+    return cdr.new("nav_msgs/msg/Odometry", header=_header(stamp, FRAME_ODOM), child_frame_id=FRAME_BASE_LINK,
                    pose=cdr.new("geometry_msgs/msg/PoseWithCovariance", pose=pose),
                    twist=cdr.new("geometry_msgs/msg/TwistWithCovariance", twist=twist))
+
+
+def _tf(s: Mapping[str, np.ndarray], i: int, stamp: Any, tick: int, source: str) -> Any:
+    # convert.tf_message: odom -> base_link, the ground-truth pose
+    parent, child = DYNAMIC_TRANSFORM
+    transform = cdr.new("geometry_msgs/msg/Transform",
+                        translation=_vector3(s["y_pos_x"][i], s["y_pos_y"][i], s["y_pos_z"][i]),
+                        rotation=_attitude(s, i))
+    return cdr.new("tf2_msgs/msg/TFMessage", transforms=[cdr.new(
+        "geometry_msgs/msg/TransformStamped", header=_header(stamp, parent), child_frame_id=child,
+        transform=transform)])
+
+
+def _tf_static(stamp: Any) -> Any:
+    # convert.tf_static_message: every static transform in one message, all identities
+    identity = cdr.new("geometry_msgs/msg/Quaternion", w=1.0)
+    return cdr.new("tf2_msgs/msg/TFMessage", transforms=[cdr.new(
+        "geometry_msgs/msg/TransformStamped", header=_header(stamp, parent), child_frame_id=child,
+        transform=cdr.new("geometry_msgs/msg/Transform", rotation=identity)) for parent, child in STATIC_TRANSFORMS])
 
 
 def _actuator_state(s: Mapping[str, np.ndarray], i: int, stamp: Any, tick: int, source: str) -> Any:
@@ -254,6 +297,6 @@ def _status(s: Mapping[str, np.ndarray], i: int, stamp: Any, tick: int, source: 
 
 _MAKERS: dict[str, Callable[..., Any]] = {
     TOPIC_CLOCK: _clock, TOPIC_IMU: _imu, TOPIC_GROUND_TRUTH: _ground_truth,
-    TOPIC_ACTUATOR_STATE: _actuator_state, TOPIC_SETPOINT: _setpoint, TOPIC_COMMAND: _command,
+    TOPIC_ACTUATOR_STATE: _actuator_state, TOPIC_TF: _tf, TOPIC_SETPOINT: _setpoint, TOPIC_COMMAND: _command,
     TOPIC_STATUS: _status,
 }

@@ -16,10 +16,10 @@ from flapping_sil.config import ConfigError, check_value
 from flapping_sil.engine.batch import EngineSettings, RunSpec
 from flapping_sil.engine.scenario import Scenario, build_runs, load_scenario
 from flapping_sil import topics
-from flapping_sil.topics import LAG_TICKS, TOPIC_CLOCK, TOPIC_DIAGNOSTICS  # noqa: F401  (the global ones)
+from flapping_sil.topics import LAG_TICKS, TOPIC_CLOCK, TOPIC_DIAGNOSTICS, TOPIC_TF, TOPIC_TF_STATIC  # noqa: F401
 
 # The nodes' topic names: robot topics relative to the node's namespace (several robots
-# in one domain), /clock and /diagnostics global (flapping_sil/topics.py).
+# in one domain), /clock, /diagnostics, /tf and /tf_static global (flapping_sil/topics.py).
 (TOPIC_IMU, TOPIC_GROUND_TRUTH, TOPIC_ACTUATOR_STATE, TOPIC_MOCAP, TOPIC_MOCAP_TICK, TOPIC_SETPOINT, TOPIC_COMMAND,
  TOPIC_STATUS) = (topics.relative(t) for t in topics.ROBOT_TOPICS)
 
@@ -39,6 +39,21 @@ LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LAG_TICKS,
 CLOCK_QOS = LOCKSTEP_QOS
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# /tf and /tf_static as tf2 offers them, so tf2 listeners, rviz and rosbag2 match as usual:
+# /tf reliable and volatile (deeper than tf2's 100: topics.tf_depth), /tf_static reliable,
+# transient local, depth 1 (the one message of every static transform, for late joiners).
+TF_STATIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=topics.TF_STATIC_DEPTH,
+                           reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def tf_qos(every: int) -> QoSProfile:
+    """/tf's QoS when it has a message every ``every`` ticks (topics.tf_every)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=topics.tf_depth(every),
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+#: /tf's QoS at the plant's default rate and the default tick rate.
+TF_QOS = tf_qos(topics.tf_every(topics.TF_RATE_HZ, EngineSettings().control_rate_hz))
 
 
 

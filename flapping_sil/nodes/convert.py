@@ -5,6 +5,10 @@ flight direction along east) and its body frame as ``base_link`` (FLU), so posit
 body velocities and rates go to topics unchanged; attitude becomes the quaternion of the
 pitch rotation about +y. Converting back, pitch is unwrapped against the previous value
 so a 360° flip keeps counting (the quaternion alone cannot tell 0 from 2π).
+
+Frame ids come from :class:`flapping_sil.topics.Frames` (the robot's namespace as a
+prefix); /tf carries odom → base_link, the same pose as /ground_truth, and /tf_static
+the identities base_link → imu_link and mocap → odom (``topics.STATIC_TRANSFORMS``).
 """
 
 from __future__ import annotations
@@ -12,24 +16,24 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from geometry_msgs.msg import TransformStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, JointState
+from tf2_msgs.msg import TFMessage
 
 from flapping_sil.frames import continuous_pitch, pitch_to_quaternion
 from flapping_sil.models import plant as out
 from flapping_sil.sensors import imu as imu_mod
 from flapping_sil.sensors import mocap as mocap_mod
+from flapping_sil.topics import DYNAMIC_TRANSFORM, STATIC_TRANSFORMS, Frames
 
-WORLD_FRAME = "odom"
-BODY_FRAME = "base_link"
-IMU_FRAME = "imu_link"          # coincident with base_link (FLU)
-MOCAP_FRAME = "mocap"           # the motion-capture world, aligned with odom
+ROOT_FRAMES = Frames()
 
 
-def imu_message(imu: np.ndarray, stamp) -> Imu:
+def imu_message(imu: np.ndarray, stamp, frames: Frames = ROOT_FRAMES) -> Imu:
     msg = Imu()
     msg.header.stamp = stamp
-    msg.header.frame_id = IMU_FRAME
+    msg.header.frame_id = frames.imu_link      # coincident with base_link (FLU)
     msg.orientation_covariance[0] = -1.0  # no orientation estimate on this topic (REP-145)
     g = msg.angular_velocity
     g.x, g.y, g.z = (float(v) for v in imu[imu_mod.IMU_OUT_GYRO:imu_mod.IMU_OUT_GYRO + 3])
@@ -43,11 +47,11 @@ def imu_vector(msg: Imu) -> np.ndarray:
     return np.array([g.x, g.y, g.z, a.x, a.y, a.z])
 
 
-def ground_truth_message(y: np.ndarray, stamp) -> Odometry:
+def ground_truth_message(y: np.ndarray, stamp, frames: Frames = ROOT_FRAMES) -> Odometry:
     msg = Odometry()
     msg.header.stamp = stamp
-    msg.header.frame_id = WORLD_FRAME
-    msg.child_frame_id = BODY_FRAME
+    msg.header.frame_id = frames.odom
+    msg.child_frame_id = frames.base_link
     p = msg.pose.pose.position
     p.x, p.y, p.z = float(y[out.OUT_POS_X]), float(y[out.OUT_POS_Y]), float(y[out.OUT_POS_Z])
     q = msg.pose.pose.orientation
@@ -56,6 +60,30 @@ def ground_truth_message(y: np.ndarray, stamp) -> Odometry:
     v.x, v.y, v.z = float(y[out.OUT_VEL_U]), float(y[out.OUT_VEL_V]), float(y[out.OUT_VEL_W])
     w.x, w.y, w.z = float(y[out.OUT_RATE_P]), float(y[out.OUT_RATE_Q]), float(y[out.OUT_RATE_R])
     return msg
+
+
+def tf_message(y: np.ndarray, stamp, frames: Frames = ROOT_FRAMES) -> TFMessage:
+    """/tf: odom → base_link, the ground-truth pose (the same numbers as /ground_truth)."""
+    t = TransformStamped()
+    t.header.stamp = stamp
+    t.header.frame_id, t.child_frame_id = (frames[f] for f in DYNAMIC_TRANSFORM)
+    v = t.transform.translation
+    v.x, v.y, v.z = float(y[out.OUT_POS_X]), float(y[out.OUT_POS_Y]), float(y[out.OUT_POS_Z])
+    q = t.transform.rotation
+    q.w, q.x, q.y, q.z = pitch_to_quaternion(float(y[out.OUT_PITCH]))
+    return TFMessage(transforms=[t])
+
+
+def tf_static_message(stamp, frames: Frames = ROOT_FRAMES) -> TFMessage:
+    """/tf_static: every static transform in one message, as tf2's static broadcaster
+    sends them; all identities (the message default)."""
+    transforms = []
+    for parent, child in STATIC_TRANSFORMS:
+        t = TransformStamped()
+        t.header.stamp = stamp
+        t.header.frame_id, t.child_frame_id = frames[parent], frames[child]
+        transforms.append(t)
+    return TFMessage(transforms=transforms)
 
 
 class PitchUnwrapper:
@@ -77,14 +105,15 @@ def pose_vector(msg: Odometry, pitch: float) -> np.ndarray:
     return np.array([p.x, p.y, p.z, 0.0, pitch, 0.0])
 
 
-def mocap_message(sample: mocap_mod.MocapSample, stamp, params: mocap_mod.MocapParams) -> Odometry:
+def mocap_message(sample: mocap_mod.MocapSample, stamp, params: mocap_mod.MocapParams,
+                  frames: Frames = ROOT_FRAMES) -> Odometry:
     """A mocap sample as Odometry stamped at exposure time; pose only (covariances from
     the noise model), twist unknown (covariance -1, OptiTrack measures no velocity)."""
     m = sample.measurement
     msg = Odometry()
     msg.header.stamp = stamp
-    msg.header.frame_id = MOCAP_FRAME
-    msg.child_frame_id = BODY_FRAME
+    msg.header.frame_id = frames.mocap          # the lab's motion-capture world, aligned with odom
+    msg.child_frame_id = frames.base_link
     p = msg.pose.pose.position
     p.x, p.y, p.z = (float(m[mocap_mod.MOCAP_OUT_X + i]) for i in range(3))
     q = msg.pose.pose.orientation

@@ -44,6 +44,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import UInt64MultiArray
+from tf2_msgs.msg import TFMessage
 
 from flapping_sil import topics as sil_topics
 from flapping_sil.bags.schemas import UnknownType
@@ -66,13 +67,18 @@ TOPICS = {
     sil_topics.TOPIC_COMMAND: (ActuatorCommand, "flapping_sil/msg/ActuatorCommand", True),
     sil_topics.TOPIC_STATUS: (AutopilotStatus, "flapping_sil/msg/AutopilotStatus", True),
     sil_topics.TOPIC_DIAGNOSTICS: (DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray", False),
+    sil_topics.TOPIC_TF: (TFMessage, "tf2_msgs/msg/TFMessage", False),
+    sil_topics.TOPIC_TF_STATIC: (TFMessage, "tf2_msgs/msg/TFMessage", False),
 }
 
 
 def known_offered(topic: str) -> QoSProfile:
     """The QoS the SIL's nodes publish ``topic`` (a key of TOPICS) with."""
     return {sil_topics.TOPIC_CLOCK: common.CLOCK_QOS,
-            sil_topics.TOPIC_DIAGNOSTICS: common.DIAGNOSTICS_QOS}.get(topic, common.LOCKSTEP_QOS)
+            sil_topics.TOPIC_DIAGNOSTICS: common.DIAGNOSTICS_QOS,
+            sil_topics.TOPIC_TF: common.TF_QOS,
+            # transient local: a recorder started after the plant still gets the static transforms
+            sil_topics.TOPIC_TF_STATIC: common.TF_STATIC_QOS}.get(topic, common.LOCKSTEP_QOS)
 
 
 @dataclass(frozen=True)
@@ -309,8 +315,14 @@ class LoggerNode(Node):
         """A SIL topic with one message per lockstep tick."""
         return topic in self.sil_topics and TOPICS[self.sil_topics[topic]][2]
 
+    def _shared(self, topic: str) -> bool:
+        """A global topic every robot of the domain publishes on (/tf, /diagnostics): another
+        run's traffic there says nothing about whether ours is done."""
+        return self.sil_topics.get(topic) in sil_topics.SHARED_TOPICS
+
     def _recorder(self, topic: str) -> Callable[[bytes, dict], None]:
         per_tick = self.plan is not None and self._per_tick(topic)
+        shared = self._shared(topic)
 
         def write(data: bytes, info: dict) -> bool:
             # log time = receive time, kept monotonic as rosbag2's writer does: topics are taken
@@ -329,7 +341,8 @@ class LoggerNode(Node):
         def record(data: bytes, info: dict) -> None:
             if self.failure is not None or not write(data, info):
                 return
-            self._last_message = time.monotonic()
+            if not shared:
+                self._last_message = time.monotonic()
             if per_tick and not self._complete and self.counts[topic] >= self.plan.n_ticks:
                 self._complete = all(self.counts.get(t, 0) >= self.plan.n_ticks for t in self._subs
                                      if self._per_tick(t))
@@ -345,18 +358,21 @@ class LoggerNode(Node):
     def check_done(self) -> None:
         """Done when asked to stop (a signal) and what had arrived is written: a whole period
         with nothing new, or drain_timeout_s. Flying a scenario, also after the last tick once
-        the publishers have left (they flush before leaving) or nothing came for drain_timeout_s."""
+        the publishers have left (they flush before leaving) or nothing came for drain_timeout_s;
+        the shared topics do not count there (another robot's plant keeps publishing /tf)."""
         if self.finished:
             return
-        seen = sum(self.counts.values())
+        # after a stop signal everything still arriving counts; flying, only our own run's topics
+        stopping = self._stop_requested is not None
+        seen = sum(n for t, n in self.counts.items() if stopping or not self._shared(t))
         quiet = seen == self._seen_at_check
         self._seen_at_check = seen
         now = time.monotonic()
-        if self._stop_requested is not None:
+        if stopping:
             if quiet or now - self._stop_requested > self.drain_timeout:
                 self.finished = True
         elif self._complete and quiet:
-            gone = not any(self.remote_publishers(t) for t in self._subs)
+            gone = not any(self.remote_publishers(t) for t in self._subs if not self._shared(t))
             if gone or now - self._last_message > self.drain_timeout:
                 self.finished = True
 

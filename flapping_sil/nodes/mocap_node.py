@@ -17,6 +17,7 @@ from std_msgs.msg import UInt64MultiArray
 from flapping_sil.engine.batch import run_seeds
 from flapping_sil.nodes import common, convert
 from flapping_sil.sensors.mocap import MocapStream
+from flapping_sil.topics import Frames
 
 
 class MocapNode(Node):
@@ -27,6 +28,7 @@ class MocapNode(Node):
         self.plan = common.declare_flight(self)
         _, rng = run_seeds(self.plan.run.seed)
         self.params = self.plan.run.mocap
+        self.frames = Frames.of(self.get_namespace())      # the pose of this robot's base_link
         self.stream = MocapStream(self.params, rng)
         theta0 = float(self.plan.run.initial_state[self.plan.run.plant.state_names.index("theta")])
         self.pitch = convert.PitchUnwrapper(theta0)
@@ -49,7 +51,7 @@ class MocapNode(Node):
         pose = convert.pose_vector(msg, self.pitch(msg.pose.pose.orientation))
         for sample in self.stream.push(k * self.plan.dt, pose):
             stamp = common.stamp_of_time(sample.exposure_time)
-            self.pub.publish(convert.mocap_message(sample, stamp, self.params))
+            self.pub.publish(convert.mocap_message(sample, stamp, self.params, self.frames))
             self.sent += 1
         self.pub_tick.publish(UInt64MultiArray(data=[k, self.sent]))
         self.next_tick = k + 1

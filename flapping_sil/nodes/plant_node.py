@@ -1,10 +1,11 @@
 """plant: the flapping-wing dynamics, actuators and IMU; owns sim time.
 
-Lockstep (default): publish /clock, /imu, /ground_truth, /actuator_state for tick k,
-wait for the autopilot's command for tick k, integrate to k+1, repeat, as fast as the
-graph answers. Real time: the same at 512 Hz wall clock with the newest command,
-counting overruns. A watchdog reports a silent autopilot on /diagnostics and, as
-configured, holds the last command or ends the run (exit code 3).
+Lockstep (default): publish /clock, /imu, /ground_truth, /actuator_state for tick k
+(and /tf at ``tf_rate_hz``), wait for the autopilot's command for tick k, integrate to
+k+1, repeat, as fast as the graph answers; /tf_static goes out once, at start. Real
+time: the same at 512 Hz wall clock with the newest command, counting overruns. A
+watchdog reports a silent autopilot on /diagnostics and, as configured, holds the last
+command or ends the run (exit code 3).
 
 Bad commands are reported the way diagnostic_updater does it: counted, and once a second
 one status with the counts since the last report — non-finite commands (rejected, the last
@@ -26,7 +27,9 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, JointState
+from tf2_msgs.msg import TFMessage
 
+from flapping_sil import topics
 from flapping_sil.engine.lockstep import PlantSide
 from flapping_sil.msg import ActuatorCommand
 from flapping_sil.nodes import common, convert
@@ -55,6 +58,10 @@ class PlantNode(Node):
         self.declare_parameter("watchdog_action", "stop", ParameterDescriptor(
             description="stop: end the run with exit code 3; hold: keep the last command and go on",
             read_only=True))
+        self.declare_parameter("tf_rate_hz", topics.TF_RATE_HZ, ParameterDescriptor(
+            description="rate of odom -> base_link on /tf [Hz, sim time]: the tick rate divided by a whole "
+                        "number (512, 256, 128, ...), 0 = no /tf (each message costs plant time in lockstep)",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)], read_only=True))
         self.mode = self.get_parameter("mode").value
         self.message_driven = self.mode == "lockstep"     # real time: paced by a timer, plain executor
         self.wait_for_nodes = common.declare_wait_for_nodes(self)
@@ -66,6 +73,11 @@ class PlantNode(Node):
         self.timeout = self.get_parameter("watchdog_timeout_s").value
         self.startup_timeout = self.get_parameter("startup_timeout_s").value
         self.error_fraction = self.get_parameter("bad_command_error_fraction").value
+        try:
+            self.tf_every = topics.tf_every(self.get_parameter("tf_rate_hz").value, self.plan.settings.control_rate_hz)
+        except ValueError as exc:
+            raise common.ConfigError(self.get_name(), "tf_rate_hz", str(exc)) from None
+        self.frames = topics.Frames.of(self.get_namespace())
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
         # With the one-tick computation delay, x_{k+1} needs only the command of tick k-1, so
@@ -90,6 +102,11 @@ class PlantNode(Node):
         self.pub_truth = self.create_publisher(Odometry, common.TOPIC_GROUND_TRUTH, qos)
         self.pub_joints = self.create_publisher(JointState, common.TOPIC_ACTUATOR_STATE, qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS, common.DIAGNOSTICS_QOS)
+        self.pub_tf = self.create_publisher(TFMessage, common.TOPIC_TF, common.tf_qos(self.tf_every)) \
+            if self.tf_every else None
+        # as tf2's static broadcaster: once, now; transient local keeps it for whoever joins later
+        self.pub_tf_static = self.create_publisher(TFMessage, common.TOPIC_TF_STATIC, common.TF_STATIC_QOS)
+        self.pub_tf_static.publish(convert.tf_static_message(common.stamp_of_tick(0, self.plan.dt), self.frames))
         self.create_subscription(ActuatorCommand, common.TOPIC_COMMAND, self.on_command, qos)
         self.wall_start = time.perf_counter()
         # the watchdog measures the controller's silence from here: its last command, or in
@@ -143,8 +160,8 @@ class PlantNode(Node):
                 or self.count_publishers(common.TOPIC_COMMAND) < 1):
             self.waiting_for = "the pilot, controller and mocap"
             return
-        if not all(common.matched_everyone(self, pub) for pub in (self.pub_imu, self.pub_truth, self.pub_joints,
-                                                                  self.pub_clock)):
+        # /tf too: it is volatile, so a recorder matched late would miss its first transforms
+        if not all(common.matched_everyone(self, pub) for pub in self.tick_publishers):
             self.waiting_for = "matching every subscriber"
             return
         self.start_timer.cancel()
@@ -158,10 +175,16 @@ class PlantNode(Node):
         if self.mode == "realtime":
             self.create_timer(self.plan.dt, self.on_realtime_tick)
 
+    @property
+    def tick_publishers(self) -> list:
+        """The publishers of the tick's messages (/tf: of every tf_every-th)."""
+        return [pub for pub in (self.pub_clock, self.pub_imu, self.pub_truth, self.pub_joints, self.pub_tf)
+                if pub is not None]
+
     def other_publisher(self) -> tuple[str, str] | None:
         """(node, topic) of another node publishing one of this plant's topics, if any (node ""
         while discovery has not named it yet): two lockstep graphs on the same names would each
-        fly the other's ticks."""
+        fly the other's ticks. Not /tf and /tf_static: every robot of a domain publishes there."""
         for pub in (self.pub_imu, self.pub_truth, self.pub_joints, self.pub_clock):
             infos = self.get_publishers_info_by_topic(pub.topic_name)
             if len(infos) < 2:                          # ours alone
@@ -179,9 +202,11 @@ class PlantNode(Node):
         stamp = common.stamp_of_tick(k, self.plan.dt)
         y, imu = self.side.outputs()
         self.pub_clock.publish(Clock(clock=stamp))
-        self.pub_imu.publish(convert.imu_message(imu, stamp))
-        self.pub_truth.publish(convert.ground_truth_message(y, stamp))
+        self.pub_imu.publish(convert.imu_message(imu, stamp, self.frames))
+        self.pub_truth.publish(convert.ground_truth_message(y, stamp, self.frames))
         self.pub_joints.publish(convert.actuator_state_message(self.side.x, self.side.plant.state_names, stamp))
+        if self.pub_tf is not None and k % self.tf_every == 0:
+            self.pub_tf.publish(convert.tf_message(y, stamp, self.frames))
         if self.mode == "lockstep" and self.answered >= 0 and not self.holding:
             self.silent_since = time.perf_counter()
 
@@ -286,7 +311,7 @@ class PlantNode(Node):
         self.get_logger().info(f"{reason}: {self.side.k} ticks, {sim:.3f} s simulated in {wall:.3f} s "
                                f"(real-time factor {sim / wall:.2f}), {self.rejected} commands rejected, {self.clipped} clipped, "
                                f"{self.overruns} overruns")
-        common.flush(self.pub_diag, self.pub_clock, self.pub_imu, self.pub_truth, self.pub_joints)
+        common.flush(self.pub_diag, self.pub_tf_static, *self.tick_publishers)
         self.exit_code = code
         self.finished = True
 
