@@ -355,6 +355,44 @@ def test_a_recorder_that_starts_late_is_waited_for(tmp_path):
     assert tf == list(range(0, n_ticks, 4))
 
 
+def test_another_robots_tf_does_not_keep_the_recorder_open(tmp_path):
+    """/tf is global: another robot's plant keeps publishing there after our flight ends.
+    The logger still closes its bag by itself once its own run is done (not stopped by
+    run's SIGINT), with the other robot's transforms recorded as heard."""
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+
+    from test_graph import short_scenario
+
+    path = short_scenario(tmp_path, duration=0.5)
+    bag = tmp_path / "bag"
+    side = Side("other_robot_tf")
+    pub = side.node.create_publisher(TFMessage, sil_topics.TOPIC_TF, common.TF_QOS)
+    stop = threading.Event()
+
+    def other_robot() -> None:
+        t = TransformStamped(child_frame_id="nimble2/base_link")
+        t.header.frame_id = "nimble2/odom"
+        while not stop.is_set():
+            pub.publish(TFMessage(transforms=[t]))
+            time.sleep(0.005)
+
+    publisher = threading.Thread(target=other_robot)
+    publisher.start()
+    log = io.StringIO()
+    try:
+        code = run_graph(path, 0, bag=bag, log=log, grace_s=15.0)
+    finally:
+        stop.set()
+        publisher.join()
+        side.close()
+    out = log.getvalue()
+    assert code == 0, out[-3000:]
+    assert "sending SIGINT to logger" not in out, out[-3000:]
+    frames = {t.header.frame_id for _, m in iter_decoded(bag, [sil_topics.TOPIC_TF]) for t in m.transforms}
+    assert frames == {"odom", "nimble2/odom"}
+
+
 # -- write failures: reported, never silent ----------------------------------------------------------
 
 def _file_size_limit(limit: int):
