@@ -10,6 +10,7 @@ plant:
     watchdog_action: stop       # stop (exit code 3) | hold (keep the last command) (read-only)
     bad_command_error_fraction: 0.1   # share of bad commands in a 1 s report that makes it an ERROR (read-only)
     command_delay_ticks: -1     # -1: the scenario's engine.command_delay_ticks; 1: pipelined, one tick late (read-only)
+    tf_rate_hz: 128             # odom -> base_link on /tf: the tick rate over a whole number, 0 = none (read-only)
     # wait_for_nodes: [logger]  # first messages wait for these (run --bag / bag:= set it for all four nodes)
 autopilot:
   ros__parameters:

@@ -93,7 +93,7 @@ STATIC_TRANSFORMS = ((FRAME_BASE_LINK, FRAME_IMU), (FRAME_MOCAP, FRAME_ODOM))
 #: (parent, child) of the transform on /tf: the ground-truth pose, as on /ground_truth.
 DYNAMIC_TRANSFORM = (FRAME_ODOM, FRAME_BASE_LINK)
 #: /tf rate by default [Hz]: every 4th tick of 512 Hz, a divisor so TF stamps are ticks.
-TF_RATE_HZ = 128.0
+TF_RATE_HZ = 128
 
 
 def tf_every(tf_rate_hz: float, control_rate_hz: float) -> int:
@@ -104,7 +104,7 @@ def tf_every(tf_rate_hz: float, control_rate_hz: float) -> int:
     ratio = control_rate_hz / tf_rate_hz if tf_rate_hz > 0 else math.nan
     every = round(ratio) if math.isfinite(ratio) else 0
     if every < 1 or abs(ratio - every) > 1e-9 * ratio:
-        raise ValueError(f"tf_rate_hz {tf_rate_hz:g} must be 0 (no /tf) or the tick rate {control_rate_hz:g} Hz "
+        raise ValueError(f"{tf_rate_hz:g} Hz must be 0 (no /tf) or the tick rate {control_rate_hz:g} Hz "
                          f"divided by a whole number (e.g. {control_rate_hz:g}, {control_rate_hz / 2:g}, "
                          f"{control_rate_hz / 4:g})")
     return every

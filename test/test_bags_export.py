@@ -156,6 +156,16 @@ def test_rosbags_reads_every_message_with_the_same_values(flown, tmp_path):
     np.testing.assert_array_equal(cmds, results["cmd_dihedral_cmd"][1])
 
 
+def test_tf_rate_as_the_plants(flown, tmp_path):
+    scenario, _, _ = flown
+    n = scenario.n_ticks
+    every_tick = _by_topic(_export(flown, tmp_path / "a", topics=[TOPIC_TF, TOPIC_TF_STATIC], tf_rate_hz=512))
+    assert [stamp_ns(m.transforms[0]) for _, m in every_tick[TOPIC_TF]] == [round(k / 512 * 1e9) for k in range(n)]
+    none = read_metadata(_export(flown, tmp_path / "b", topics=[TOPIC_TF, TOPIC_TF_STATIC], tf_rate_hz=0))
+    assert {t["topic_metadata"]["name"]: t["message_count"] for t in none["topics_with_message_count"]} == \
+        {TOPIC_TF: 0, TOPIC_TF_STATIC: 1}
+
+
 def test_subset_decimation_and_zstd(flown, tmp_path):
     scenario, _, results = flown
     bag = _export(flown, tmp_path / "bag", topics=[TOPIC_GROUND_TRUTH, TOPIC_STATUS], every=4, compression="zstd")
@@ -266,7 +276,7 @@ def test_bad_requests_fail_clearly(flown, tmp_path):
         export_run(results, 0, tmp_path / "e", attitude_source=src, custom_data={"repeat": 1})
     with pytest.raises(ExportError, match="every"):
         export_run(results, 0, tmp_path / "f", attitude_source=src, every=0)
-    with pytest.raises(ExportError, match="tf_rate_hz 100 must be 0 .no /tf. or the tick rate 512 Hz divided"):
+    with pytest.raises(ExportError, match="tf_rate_hz 100 Hz must be 0 .no /tf. or the tick rate 512 Hz divided"):
         export_run(results, 0, tmp_path / "g", attitude_source=src, tf_rate_hz=100.0)
     assert not any(tmp_path.iterdir()), "a refused export must not leave a bag behind"
     (tmp_path / "exists").mkdir()

@@ -107,6 +107,6 @@ def test_tf_rate_must_be_a_whole_divisor_of_the_tick_rate():
 
     assert [topics.tf_every(r, 512.0) for r in (512.0, 256.0, 128.0, 1.0, 0.0)] == [1, 2, 4, 512, 0]
     for bad in (100.0, 1024.0, -1.0, math.nan, math.inf):
-        with pytest.raises(ValueError, match="must be 0 .no /tf. or the tick rate 512 Hz divided by a whole number"):
+        with pytest.raises(ValueError, match="Hz must be 0 .no /tf. or the tick rate 512 Hz divided by a whole number"):
             topics.tf_every(bad, 512.0)
     assert topics.tf_depth(4) == 1024 and topics.tf_depth(1) == 4096 and topics.tf_depth(512) == 100

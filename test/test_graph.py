@@ -334,7 +334,8 @@ def test_plant_watchdog_timeout_is_live_and_start_up_parameters_are_read_only(tm
     with _parameters_of("flapping_sil.nodes.plant_node", short_scenario(tmp_path), "plant") as (set_one, _, output):
         assert set_one(Parameter("watchdog_timeout_s", value=0.7)).successful
         assert not set_one(Parameter("watchdog_timeout_s", value=-1.0)).successful   # outside its range
-        for name, value in (("mode", "realtime"), ("watchdog_action", "hold"), ("startup_timeout_s", 5.0)):
+        for name, value in (("mode", "realtime"), ("watchdog_action", "hold"), ("startup_timeout_s", 5.0),
+                            ("tf_rate_hz", 512)):
             res = set_one(Parameter(name, value=value))
             assert not res.successful and "read-only" in res.reason, name
     assert "watchdog timeout now 0.7 s" in output[0] and "Traceback" not in output[0], output[0]
@@ -508,6 +509,8 @@ def test_plant_names_the_node_it_still_waits_for(tmp_path):
     ("plant:\n  ros__parameters:\n    watchdog_timeout_s: -1.0\n", "watchdog_timeout_s"),
     ("plant:\n  ros__parameters:\n    mode: warp\n", "mode"),
     ("plant:\n  ros__parameters:\n    wait_for_nodes: [logger, '']\n", "wait_for_nodes"),
+    ("plant:\n  ros__parameters:\n    tf_rate_hz: 100\n",
+     "plant: tf_rate_hz: 100 Hz must be 0 (no /tf) or the tick rate 512 Hz divided by a whole number"),
 ])
 def test_bad_params_file_fails_clearly(tmp_path, text, expect):
     params = tmp_path / "params.yaml"
@@ -607,6 +610,17 @@ def test_tf_recorded_by_run_reads_back_with_rosbags(tmp_path):
     assert {m.header.frame_id for m in got["/nimble1/imu"]} == {"nimble1/imu_link"}
     assert {(m.header.frame_id, m.child_frame_id) for m in got["/nimble1/mocap/odometry"]} == \
         {("mocap", "nimble1/base_link")}
+
+
+def test_tf_rate_zero_sends_no_tf_but_the_static_transforms(tmp_path):
+    from flapping_sil.bags.reader import read_metadata
+
+    bag = tmp_path / "bag"
+    log = io.StringIO()
+    assert run_graph(short_scenario(tmp_path, duration=0.3), 0, bag=bag, log=log,
+                     node_params={"plant": ["tf_rate_hz:=0"]}) == 0, log.getvalue()[-3000:]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in read_metadata(bag)["topics_with_message_count"]}
+    assert (counts["/tf"], counts["/tf_static"], counts["/ground_truth"]) == (0, 1, round(0.3 * 512))
 
 
 def test_a_bad_namespace_is_refused_before_anything_starts():

@@ -152,7 +152,7 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
     try:
         tf_ticks = tf_every(tf_rate_hz, rate)
     except ValueError as exc:
-        raise ExportError(str(exc)) from None
+        raise ExportError(f"tf_rate_hz {exc}") from None
     run = results.run(int(index))
     run = {name: values[::every] for name, values in run.items()}
     signals = _signals(run, topics, results.names)

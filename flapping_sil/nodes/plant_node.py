@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from nav_msgs.msg import Odometry
@@ -61,7 +61,7 @@ class PlantNode(Node):
         self.declare_parameter("tf_rate_hz", topics.TF_RATE_HZ, ParameterDescriptor(
             description="rate of odom -> base_link on /tf [Hz, sim time]: the tick rate divided by a whole "
                         "number (512, 256, 128, ...), 0 = no /tf (each message costs plant time in lockstep)",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)], read_only=True))
+            integer_range=[IntegerRange(from_value=0, to_value=100000, step=1)], read_only=True))
         self.mode = self.get_parameter("mode").value
         self.message_driven = self.mode == "lockstep"     # real time: paced by a timer, plain executor
         self.wait_for_nodes = common.declare_wait_for_nodes(self)
