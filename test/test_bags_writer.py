@@ -116,6 +116,9 @@ def fingerprint(topic: str, m: Any) -> tuple:
         return (m.clock.sec, m.clock.nanosec)
     if topic == "/mocap/tick":
         return tuple(int(v) for v in m.data)
+    if topic in ("/tf", "/tf_static"):
+        return tuple((t.header.stamp.sec, t.header.stamp.nanosec, t.header.frame_id, t.child_frame_id,
+                      t.transform.translation.x, t.transform.rotation.y) for t in m.transforms)
     stamp = (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id)
     if topic == "/imu":
         return stamp + (m.angular_velocity.y, m.linear_acceleration.z, m.orientation.w)
