@@ -1,10 +1,11 @@
 """plant: the flapping-wing dynamics, actuators and IMU; owns sim time.
 
-Lockstep (default): publish /clock, /imu, /ground_truth, /actuator_state for tick k,
-wait for the autopilot's command for tick k, integrate to k+1, repeat, as fast as the
-graph answers. Real time: the same at 512 Hz wall clock with the newest command,
-counting overruns. A watchdog reports a silent autopilot on /diagnostics and, as
-configured, holds the last command or ends the run (exit code 3).
+Lockstep (default): publish /clock, /imu, /ground_truth, /actuator_state for tick k
+(and /tf at ``tf_rate_hz``), wait for the autopilot's command for tick k, integrate to
+k+1, repeat, as fast as the graph answers; /tf_static goes out once, at start. Real
+time: the same at 512 Hz wall clock with the newest command, counting overruns. A
+watchdog reports a silent autopilot on /diagnostics and, as configured, holds the last
+command or ends the run (exit code 3).
 
 Bad commands are reported the way diagnostic_updater does it: counted, and once a second
 one status with the counts since the last report — non-finite commands (rejected, the last
@@ -25,12 +26,14 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, JointState
+from tf2_msgs.msg import TFMessage
 
+from flapping_sil import topics
 from flapping_sil.engine.lockstep import PlantSide
 from flapping_sil.msg import ActuatorCommand
 from flapping_sil.nodes import common, convert
@@ -67,6 +70,10 @@ class PlantNode(Node):
             description="false: this plant owns /clock; true: one robot of a multi-robot simulation, whose /clock the "
                         "clock node publishes: report each tick on sim/tick, step past tick k once /clock has reached it",
             read_only=True))
+        self.declare_parameter("tf_rate_hz", topics.TF_RATE_HZ, ParameterDescriptor(
+            description="rate of odom -> base_link on /tf [Hz, sim time]: the tick rate divided by a whole "
+                        "number (512, 256, 128, ...), 0 = no /tf (each message costs plant time in lockstep)",
+            integer_range=[IntegerRange(from_value=0, to_value=100000, step=1)], read_only=True))
         self.mode = self.plan.mode
         self.message_driven = self.mode == "lockstep"     # real time: paced by a timer, plain executor
         self.wait_for_nodes = common.declare_wait_for_nodes(self)
@@ -84,6 +91,11 @@ class PlantNode(Node):
         self.timeout = self.get_parameter("watchdog_timeout_s").value
         self.startup_timeout = self.get_parameter("startup_timeout_s").value
         self.error_fraction = self.get_parameter("bad_command_error_fraction").value
+        try:
+            self.tf_every = topics.tf_every(self.get_parameter("tf_rate_hz").value, self.plan.settings.control_rate_hz)
+        except ValueError as exc:
+            raise common.ConfigError(self.get_name(), "tf_rate_hz", str(exc)) from None
+        self.frames = topics.Frames.of(self.get_namespace())
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
         # With the one-tick computation delay, x_{k+1} needs only the command of tick k-1, so
@@ -114,6 +126,11 @@ class PlantNode(Node):
         self.pub_joints = self.create_publisher(JointState, common.TOPIC_ACTUATOR_STATE,
                                                 qos(common.TOPIC_ACTUATOR_STATE))
         self.pub_diag = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS, common.DIAGNOSTICS_QOS)
+        self.pub_tf = self.create_publisher(TFMessage, common.TOPIC_TF, common.tf_qos(self.tf_every)) \
+            if self.tf_every else None
+        # as tf2's static broadcaster: once, now; transient local keeps it for whoever joins later
+        self.pub_tf_static = self.create_publisher(TFMessage, common.TOPIC_TF_STATIC, common.TF_STATIC_QOS)
+        self.pub_tf_static.publish(convert.tf_static_message(common.stamp_of_tick(0, self.plan.dt), self.frames))
         self.create_subscription(ActuatorCommand, common.TOPIC_COMMAND, self.on_command, qos(common.TOPIC_COMMAND))
         self.wall_start = time.perf_counter()
         # the watchdog measures the controller's silence from here: its last command, or in
@@ -168,8 +185,8 @@ class PlantNode(Node):
             return
         if not self.find_controller():
             return
-        if not all(common.matched_everyone(self, pub) for pub in (self.pub_imu, self.pub_truth, self.pub_joints,
-                                                                  self.pub_clock)):
+        # /tf too: it is volatile, so a recorder matched late would miss its first transforms
+        if not all(common.matched_everyone(self, pub) for pub in self.tick_publishers):
             self.waiting_for = "matching every subscriber"
             return
         self.start_timer.cancel()
@@ -228,10 +245,16 @@ class PlantNode(Node):
             self.senders.setdefault(gid, f"an unknown node (gid {gid.hex()})")
         return self.senders[gid]
 
+    @property
+    def tick_publishers(self) -> list:
+        """The publishers of the tick's messages (/tf: of every tf_every-th)."""
+        return [pub for pub in (self.pub_clock, self.pub_imu, self.pub_truth, self.pub_joints, self.pub_tf)
+                if pub is not None]
+
     def other_publisher(self) -> tuple[str, str] | None:
         """(node, topic) of another node publishing one of this plant's topics, if any (node ""
         while discovery has not named it yet): two lockstep graphs on the same names would each
-        fly the other's ticks."""
+        fly the other's ticks. Not /tf and /tf_static: every robot of a domain publishes there."""
         for pub in (self.pub_imu, self.pub_truth, self.pub_joints, self.pub_clock):
             infos = self.get_publishers_info_by_topic(pub.topic_name)
             if len(infos) < 2:                          # ours alone
@@ -252,9 +275,11 @@ class PlantNode(Node):
             self.pub_clock.publish(Clock(clock=stamp))
         else:
             self.clock.report(k)
-        self.pub_imu.publish(convert.imu_message(imu, stamp))
-        self.pub_truth.publish(convert.ground_truth_message(y, stamp))
+        self.pub_imu.publish(convert.imu_message(imu, stamp, self.frames))
+        self.pub_truth.publish(convert.ground_truth_message(y, stamp, self.frames))
         self.pub_joints.publish(convert.actuator_state_message(self.side.x, self.side.plant.state_names, stamp))
+        if self.pub_tf is not None and k % self.tf_every == 0:
+            self.pub_tf.publish(convert.tf_message(y, stamp, self.frames))
         if self.mode == "lockstep" and self.answered >= 0 and not self.holding:
             self.silent_since = time.perf_counter()
 
@@ -393,7 +418,7 @@ class PlantNode(Node):
         self.get_logger().info(f"{reason}: {self.side.k} ticks, {sim:.3f} s simulated in {wall:.3f} s "
                                f"(real-time factor {sim / wall:.2f}), {self.rejected} commands rejected, {self.clipped} clipped, "
                                f"{self.foreign_total} from other nodes than the controller, {self.overruns} overruns")
-        common.flush(self.pub_diag, self.pub_clock, self.pub_imu, self.pub_truth, self.pub_joints)
+        common.flush(self.pub_diag, self.pub_tf_static, *self.tick_publishers)
         self.exit_code = code
         self.finished = True
 
