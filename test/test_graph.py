@@ -736,7 +736,7 @@ def test_a_default_qos_subscriber_gets_the_realtime_imu(tmp_path):
     spinner.start()
     log = io.StringIO()
     try:
-        code = run_graph(short_scenario(tmp_path, duration=1.0), 0, mode="realtime", log=log)
+        code = run_graph(short_scenario(tmp_path, duration=3.0), 0, mode="realtime", log=log)
     finally:
         executor.shutdown()
         node.destroy_node()
@@ -744,8 +744,9 @@ def test_a_default_qos_subscriber_gets_the_realtime_imu(tmp_path):
     assert code == 0, log.getvalue()[-2000:]
     # from when it matched to the end (volatile: no history before that; a reader slower than
     # 512 Hz loses some from its depth-10 queue, none are held back as with transient local)
-    assert imu_ticks and max(imu_ticks) >= 500, (len(imu_ticks), imu_ticks[:5])
-    assert len(imu_ticks) >= 0.3 * (512 - min(imu_ticks)), (len(imu_ticks), min(imu_ticks))
+    n = 3 * 512
+    assert imu_ticks and max(imu_ticks) >= n - 12, (len(imu_ticks), imu_ticks[:5])
+    assert len(imu_ticks) >= 0.3 * (n - min(imu_ticks)), (len(imu_ticks), min(imu_ticks))
     assert mocap
 
 

@@ -61,8 +61,12 @@ def test_two_robots_fly_one_simulation_on_one_clock(tmp_path):
 
     meta = {t["topic_metadata"]["name"]: t for t in read_metadata(bag)["topics_with_message_count"]}
     assert set(meta) == ({topics.in_namespace(t, r.namespace) for r in robots for t in topics.ROBOT_TOPICS}
-                         | {"/clock", "/diagnostics"})
+                         | {"/clock", "/diagnostics", "/tf", "/tf_static"})
     assert len(meta["/clock"]["topic_metadata"]["offered_qos_profiles"]) == 1      # one publisher: the clock node
+    # one TF tree, each robot's frames under its namespace
+    moving = {t.child_frame_id for _, m in iter_decoded(bag, ["/tf"]) for t in m.transforms}
+    assert moving == {f"{r.namespace.strip('/')}/base_link" for r in robots}, moving
+    assert meta["/tf_static"]["message_count"] == len(robots)
     ticks = {r.namespace: load_scenario(r.scenario).n_ticks for r in robots}
     clock = [common.tick_of_stamp(m.clock, 1 / 512) for _, m in iter_decoded(bag, ["/clock"])]
     assert clock == list(range(max(ticks.values())))     # every tick once, in order, until the longer flight's end

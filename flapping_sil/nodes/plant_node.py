@@ -139,6 +139,7 @@ class PlantNode(Node):
         self.answered = -1
         self.holding = False     # the watchdog is holding the last command
         self.started = False
+        self.ready_since: float | None = None     # when the start-up conditions first held
         self.waiting_for = "the graph's first command"
         self.created = time.perf_counter()
         self.start_timer = self.create_timer(0.02, self.on_start_check)
@@ -184,6 +185,13 @@ class PlantNode(Node):
             self.waiting_for = "the pilot, controller and mocap"
             return
         if not self.find_controller():
+            return
+        # the rest of the graph is there: give discovery as long again to show another graph's
+        # plant, whose answers lag when it is busy flying (seen on a loaded machine)
+        if self.ready_since is None:
+            self.ready_since = time.perf_counter()
+        if time.perf_counter() - self.ready_since < DISCOVERY_SETTLE_S:
+            self.waiting_for = "discovery to settle"
             return
         # /tf too: it is volatile, so a recorder matched late would miss its first transforms
         if not all(common.matched_everyone(self, pub) for pub in self.tick_publishers):
