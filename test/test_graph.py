@@ -793,3 +793,16 @@ def test_a_node_that_cannot_start_says_why_on_diagnostics(tmp_path):
     statuses = [s for r in reports for s in r.status]
     assert [s.name for s in statuses] == ["/plant"], statuses
     assert statuses[0].level == DiagnosticStatus.ERROR and "watchdog_action" in statuses[0].message
+
+
+def test_the_loggers_parameters_are_read_only(tmp_path):
+    """Read once at start: a change while recording is refused, not accepted and ignored."""
+    from rclpy.parameter import Parameter
+
+    with _parameters_of("flapping_sil.nodes.logger_node", short_scenario(tmp_path), "logger",
+                        f"bag:={tmp_path / 'bag'}") as (set_one, _, output):
+        for name, value in (("bag", "elsewhere"), ("regex", ".*"), ("compression", "zstd"),
+                            ("flush_interval_s", 1.0), ("drain_timeout_s", 5.0), ("chunk_size", 4096)):
+            res = set_one(Parameter(name, value=value))
+            assert not res.successful and "read-only" in res.reason, name
+    assert "Traceback" not in output[0], output[0]

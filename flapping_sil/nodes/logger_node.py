@@ -178,34 +178,36 @@ class LoggerNode(Node):
         self.plan = self._declare_plan()
         self.mode = self.plan.mode if self.plan is not None else "lockstep"   # the SIL topics' QoS
         desc = ParameterDescriptor
-        self.declare_parameter("bag", "", desc(description="output bag folder (must not exist)"))
+        self.declare_parameter("bag", "", desc(description="output bag folder (must not exist)", read_only=True))
         topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, desc(
-            description="topics to record (with regex: these and the matching ones; neither: the SIL graph's)"))
-        self.declare_parameter("regex", "", desc(description="record every topic whose name matches (re.search)"))
-        self.declare_parameter("exclude", "", desc(description="leave out every topic whose name matches"))
+            description="topics to record (with regex: these and the matching ones; neither: the SIL graph's)",
+            read_only=True))
+        self.declare_parameter("regex", "", desc(description="record every topic whose name matches (re.search)",
+                                                  read_only=True))
+        self.declare_parameter("exclude", "", desc(description="leave out every topic whose name matches", read_only=True))
         namespaces = self.declare_parameter("namespaces", Parameter.Type.STRING_ARRAY, desc(
             description="the robot namespaces whose SIL topics to record (a multi-robot simulation, e.g. "
                         "[/nimble1, /nimble2]); empty: this node's own", read_only=True)).value
-        self.declare_parameter("compression", "none", desc(description="MCAP chunk compression: none | zstd | lz4"))
+        self.declare_parameter("compression", "none", desc(description="MCAP chunk compression: none | zstd | lz4", read_only=True))
         self.declare_parameter("chunk_size", 256 * 1024, desc(
             description="MCAP chunk size [bytes]: a crash loses at most the open chunk",
-            integer_range=[IntegerRange(from_value=1024, to_value=1 << 30, step=1)]))
+            integer_range=[IntegerRange(from_value=1024, to_value=1 << 30, step=1)], read_only=True))
         self.declare_parameter("flush_interval_s", 0.5, desc(
             description="finish the open chunk at least this often (0 = only by size) [s]",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0, step=0.0)]))
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0, step=0.0)], read_only=True))
         self.declare_parameter("max_bag_size", 0, desc(
             description="split the bag into files of at most this size (0 = one file) [bytes]",
-            integer_range=[IntegerRange(from_value=0, to_value=1 << 50, step=1)]))
+            integer_range=[IntegerRange(from_value=0, to_value=1 << 50, step=1)], read_only=True))
         self.declare_parameter("max_bag_duration_s", 0.0, desc(
             description="split the bag into files of at most this duration (0 = one file) [s]",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e7, step=0.0)]))
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e7, step=0.0)], read_only=True))
         self.declare_parameter("discovery_period_s", 0.2, desc(
             description="how often to look for new topics to record [s]",
-            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0, step=0.0)]))
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0, step=0.0)], read_only=True))
         self.declare_parameter("drain_timeout_s", 2.0, desc(
             description="after the scenario's last tick or a stop signal: longest wait for what is "
                         "still arriving (in a graph, also done once the publishers have left) [s]",
-            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=3600.0, step=0.0)]))
+            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=3600.0, step=0.0)], read_only=True))
         bag = self.get_parameter("bag").value
         if not bag:
             raise ConfigError(self.get_name(), "bag", "parameter not set: -p bag:=out/run/bag")
