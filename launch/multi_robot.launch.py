@@ -13,7 +13,10 @@ fails shuts the whole launch down, and once every node that ends by itself has e
 launch shuts down, which closes the bag.
 """
 
+import os
 from pathlib import Path
+
+from ament_index_python.packages import get_package_share_directory
 
 from launch import LaunchContext, LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction, RegisterEventHandler
@@ -24,7 +27,8 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-from flapping_sil.cli.simulation import ExitWatch, parse_robots, simulation_nodes
+from flapping_sil.cli.launch_support import GraphFailure, resolve_robots
+from flapping_sil.cli.simulation import ExitWatch, simulation_nodes
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -32,8 +36,8 @@ def generate_launch_description() -> LaunchDescription:
     args = [
         DeclareLaunchArgument("robots", default_value="nimble1,nimble2",
                               description="robots, comma-separated: NAME[=SCENARIO][@RUN]"),
-        DeclareLaunchArgument("scenario", default_value=PathJoinSubstitution(
-            [share, "config", "scenarios", "step_30_nominal.yaml"]), description="scenario YAML of robots without one"),
+        DeclareLaunchArgument("scenario", default_value="step_30_nominal",
+                              description="scenario of robots without one: a shipped name or a YAML path"),
         DeclareLaunchArgument("run", default_value="0", description="run index of robots without one"),
         DeclareLaunchArgument("params_file", default_value=PathJoinSubstitution(
             [share, "config", "sil_params.yaml"]), description="ROS parameters of the nodes (/**/NODE keys)"),
@@ -47,9 +51,9 @@ def generate_launch_description() -> LaunchDescription:
 
 def _simulation(context: LaunchContext) -> list:
     """The nodes, once the arguments are known; each one's exit goes to the stop rule."""
-    texts = [t for t in LaunchConfiguration("robots").perform(context).split(",") if t.strip()]
-    robots = parse_robots(texts, Path(LaunchConfiguration("scenario").perform(context)),
-                          int(LaunchConfiguration("run").perform(context)))
+    share = Path(get_package_share_directory("flapping_sil"))
+    robots = resolve_robots(*(LaunchConfiguration(name).perform(context) for name in ("robots", "scenario", "run")),
+                            share / "config" / "scenarios", Path(os.getcwd()))
     bag = LaunchConfiguration("bag").perform(context)
     specs = simulation_nodes(robots, Path(bag) if bag else None)
     controller = LaunchConfiguration("controller").perform(context)
@@ -61,12 +65,15 @@ def _simulation(context: LaunchContext) -> list:
                     name=spec.name, namespace=spec.namespace, parameters=[params_file, dict(spec.parameters)],
                     output="screen")
         actions += [node, RegisterEventHandler(OnProcessExit(
-            target_action=node, on_exit=lambda event, _context, label=spec.label: _stop_if(watch, label, event)))]
+            target_action=node, on_exit=lambda event, context, label=spec.label: _stop_if(watch, label, event, context)))]
     return actions
 
 
-def _stop_if(watch: ExitWatch, label: str, event: ProcessExited) -> list | None:
-    reason = watch.exited(label, event.returncode)
-    if reason is None:
+def _stop_if(watch: ExitWatch, label: str, event: ProcessExited, context: LaunchContext) -> list | None:
+    decision = watch.launch_decision(label, event.returncode, context.is_shutdown)
+    if decision is None:
         return None
+    what, reason = decision
+    if what == "fail":
+        raise GraphFailure(reason)          # launch shuts down and exits 1 (a Shutdown event exits 0)
     return [LogInfo(msg=reason), EmitEvent(event=Shutdown(reason=reason))]

@@ -287,3 +287,26 @@ def test_the_launch_file_uses_only_what_launch_support_has():
             and isinstance(n.value, ast.Name) and n.value.id == "support"}
     assert used and all(hasattr(support, name) for name in used), sorted(used)
     assert {"resolve", "node_parameters", "exit_failure", "ARGUMENTS"} <= used
+
+
+# -- multi_robot.launch.py ---------------------------------------------------------------
+def test_multi_robot_launch_takes_shipped_scenarios_by_name_per_robot(tmp_path):
+    robots = support.resolve_robots("nimble1,nimble2=step_45@1", "hover_hold", "0", SCENARIOS, tmp_path)
+    assert [(r.namespace, r.scenario.name, r.run) for r in robots] == [
+        ("/nimble1", "hover_hold.yaml", 0), ("/nimble2", "step_45.yaml", 1)]
+    assert all(r.scenario.is_absolute() for r in robots)
+
+
+@pytest.mark.parametrize("robots, scenario, run, argument, words", [
+    ("nimble1", "step_31", "0", "scenario", "shipped:"),
+    ("nimble1,nimble2=nope", "step_15", "0", "scenario", "no shipped scenario"),
+    ("nimble1,nimble1", "step_15", "0", "robots", "twice"),
+    ("", "step_15", "0", "robots", "no robot"),
+    ("nimble1", "step_15", "x", "run", "non-negative integer"),
+    ("nimble1@99", "step_15", "0", "run", "runs"),
+])
+def test_multi_robot_launch_refuses_bad_arguments_in_one_line(tmp_path, robots, scenario, run, argument, words):
+    with pytest.raises(LaunchArgumentError) as info:
+        support.resolve_robots(robots, scenario, run, SCENARIOS, tmp_path)
+    message = str(info.value)
+    assert "\n" not in message and argument in message and words in message, message

@@ -145,6 +145,21 @@ def test_the_launch_files_stop_rule_is_runs():
     assert failing.exited("a/plant", 3) == "a/plant exited with 3: stopping the simulation"
 
 
+def test_the_launch_fails_on_a_failed_node_and_ignores_exits_during_a_shutdown():
+    """Regression (ros2cli check): a SIGKILLed autopilot stopped the simulation but the launch
+    exited 0, because ros2 launch returns 0 after a requested Shutdown: a failure is raised."""
+    nodes = simulation_nodes([Robot("/a", Path("A.yaml")), Robot("/b", Path("A.yaml"))])
+    watch = ExitWatch(nodes)
+    assert watch.launch_decision("b/autopilot", -9, shutting_down=False) == (
+        "fail", "b/autopilot exited with -9: stopping the simulation")
+    done = ExitWatch(nodes)
+    labels = [n.label for n in nodes if n.ends_itself]
+    assert all(done.launch_decision(label, 0, False) is None for label in labels[:-1])
+    assert done.launch_decision(labels[-1], 0, False) == ("stop", "every robot's flight is done")
+    ctrl_c = ExitWatch(nodes)           # Ctrl-C: every node stops, cleanly or not; nothing more to decide
+    assert all(ctrl_c.launch_decision(label, code, True) is None for label in labels for code in (0, -2))
+
+
 def test_the_multi_robot_launch_file_builds_on_the_plain_functions():
     """launch is not installed here: the file must at least compile and take its node list
     from cli.simulation (what the tests above check) rather than a copy of its own."""

@@ -318,3 +318,24 @@ def exit_failure(node: str, returncode: int | None, shutting_down: bool) -> str 
     if returncode < 0:
         return f"{node} was killed by signal {-returncode}: stopping the graph"
     return f"{node} exited with code {returncode}: stopping the graph"
+
+
+def resolve_robots(robots: str, scenario: str, run: str, scenarios_dir: Path, cwd: Path) -> list:
+    """multi_robot.launch.py's ``robots:=``, ``scenario:=`` and ``run:=``, checked before any
+    node starts: each robot's scenario (its own, or ``scenario:=``) by shipped name or path,
+    loaded as the nodes will, and its run in range; a bad one is one line, exit 1."""
+    import dataclasses
+
+    from flapping_sil.cli.simulation import RobotSpecError, parse_robots
+
+    default = resolve_scenario(scenario, scenarios_dir, cwd)
+    try:
+        parsed = parse_robots([t for t in robots.split(",") if t.strip()], default, parse_run(run))
+    except RobotSpecError as exc:
+        raise LaunchArgumentError("robots", robots, str(exc)) from None
+    resolved = []
+    for robot in parsed:
+        path = robot.scenario if robot.scenario == default else resolve_scenario(str(robot.scenario), scenarios_dir, cwd)
+        check_flight(path, robot.run)
+        resolved.append(dataclasses.replace(robot, scenario=path))
+    return resolved

@@ -161,3 +161,15 @@ class ExitWatch:
             return f"{label} exited with {code}: stopping the simulation"
         self.waiting.discard(label)
         return None if self.waiting else "every robot's flight is done"
+
+    def launch_decision(self, label: str, code: int, shutting_down: bool) -> tuple[str, str] | None:
+        """What the launch does after ``label`` exited with ``code``: ("fail", reason) — the
+        launch must end with a failing status (ros2 launch returns 0 after a requested
+        Shutdown, so the handler raises) —, ("stop", reason) — a complete simulation, shut
+        down —, or None. Exits during a shutdown already under way (Ctrl-C) decide nothing."""
+        if shutting_down:
+            return None
+        reason = self.exited(label, code)
+        if reason is None:
+            return None
+        return ("fail" if code != 0 else "stop"), reason
