@@ -165,7 +165,11 @@ def test_the_multi_robot_launch_file_builds_on_the_plain_functions():
     from cli.simulation (what the tests above check) rather than a copy of its own."""
     path = ROOT / "launch" / "multi_robot.launch.py"
     tree = ast.parse(path.read_text(), str(path))
-    imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
-                and node.module == "flapping_sil.cli.simulation" for alias in node.names}
-    assert {"parse_robots", "simulation_nodes", "ExitWatch"} <= imported
+    def imported(module: str) -> set[str]:
+        return {alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+                and node.module == module for alias in node.names}
+
+    assert {"simulation_nodes", "ExitWatch"} <= imported("flapping_sil.cli.simulation")
+    # the robots through launch_support.resolve_robots (parse_robots, scenario names, checks)
+    assert {"resolve_robots", "GraphFailure"} <= imported("flapping_sil.cli.launch_support")
     assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description" for n in tree.body)
