@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -324,8 +325,6 @@ def resolve_robots(robots: str, scenario: str, run: str, scenarios_dir: Path, cw
     """multi_robot.launch.py's ``robots:=``, ``scenario:=`` and ``run:=``, checked before any
     node starts: each robot's scenario (its own, or ``scenario:=``) by shipped name or path,
     loaded as the nodes will, and its run in range; a bad one is one line, exit 1."""
-    import dataclasses
-
     from flapping_sil.cli.simulation import RobotSpecError, parse_robots
 
     default = resolve_scenario(scenario, scenarios_dir, cwd)
@@ -337,5 +336,5 @@ def resolve_robots(robots: str, scenario: str, run: str, scenarios_dir: Path, cw
     for robot in parsed:
         path = robot.scenario if robot.scenario == default else resolve_scenario(str(robot.scenario), scenarios_dir, cwd)
         check_flight(path, robot.run)
-        resolved.append(dataclasses.replace(robot, scenario=path))
+        resolved.append(replace(robot, scenario=path))
     return resolved

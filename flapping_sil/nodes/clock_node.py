@@ -24,11 +24,12 @@ from __future__ import annotations
 
 import sys
 import time
+from functools import partial
 from typing import Callable
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.exceptions import InvalidNamespaceException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -143,7 +144,7 @@ class ClockNode(Node):
             raise ConfigError(self.get_name(), "robots", str(exc)) from None
         self.startup_timeout = self.get_parameter("startup_timeout_s").value
         self.timeout = self.get_parameter("watchdog_timeout_s").value
-        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.add_on_set_parameters_callback(partial(common.set_watchdog_timeout, self))
         self.finished = False
         self.exit_code = 0
         self.created = self.advanced_at = time.perf_counter()
@@ -170,14 +171,6 @@ class ClockNode(Node):
             self.create_subscription(UInt64MultiArray, tick_topic(robot),
                                      lambda msg, robot=robot: self.on_report(robot, msg), LATEST_QOS)
         self.get_logger().info(f"one clock for {len(self.robots)} robots: {', '.join(self.robots)}")
-
-    def on_set_parameters(self, params: list) -> SetParametersResult:
-        """watchdog_timeout_s is live (the descriptor has checked its range already)."""
-        for p in params:
-            if p.name == "watchdog_timeout_s":
-                self.timeout = float(p.value)
-                self.get_logger().info(f"watchdog timeout now {self.timeout:g} s")
-        return SetParametersResult(successful=True)
 
     def on_report(self, robot: str, msg: UInt64MultiArray) -> None:
         if self.finished:

@@ -266,6 +266,16 @@ def matched_everyone(node: Node, publisher) -> bool:
     return publisher.get_subscription_count() >= node.count_subscribers(publisher.topic_name)
 
 
+def set_watchdog_timeout(node: Node, params: list) -> SetParametersResult:
+    """A node's live ``watchdog_timeout_s`` (the descriptor has checked its range already):
+    the new value goes to ``node.timeout`` at once."""
+    for p in params:
+        if p.name == "watchdog_timeout_s":
+            node.timeout = float(p.value)
+            node.get_logger().info(f"watchdog timeout now {node.timeout:g} s")
+    return SetParametersResult(successful=True)
+
+
 def finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 

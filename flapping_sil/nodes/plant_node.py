@@ -23,10 +23,11 @@ import dataclasses
 import math
 import sys
 import time
+from functools import partial
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from nav_msgs.msg import Odometry
@@ -96,7 +97,7 @@ class PlantNode(Node):
         except ValueError as exc:
             raise common.ConfigError(self.get_name(), "tf_rate_hz", str(exc)) from None
         self.frames = topics.Frames.of(self.get_namespace())
-        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.add_on_set_parameters_callback(partial(common.set_watchdog_timeout, self))
 
         # With the one-tick computation delay, x_{k+1} needs only the command of tick k-1, so
         # the lockstep plant publishes tick k+1 while the controller still works on tick k:
@@ -145,14 +146,6 @@ class PlantNode(Node):
         self.start_timer = self.create_timer(0.02, self.on_start_check)
         self.create_timer(0.05, self.on_watchdog)
         self.create_timer(1.0, self.report_bad_commands)
-
-    def on_set_parameters(self, params: list) -> SetParametersResult:
-        """watchdog_timeout_s is live (the descriptor has checked its range already)."""
-        for p in params:
-            if p.name == "watchdog_timeout_s":
-                self.timeout = float(p.value)
-                self.get_logger().info(f"watchdog timeout now {self.timeout:g} s")
-        return SetParametersResult(successful=True)
 
     def on_start_check(self) -> None:
         """Tick 0 goes out once the graph is discovered: the IMU's readers (pilot and
