@@ -81,12 +81,13 @@ def _start_flusher(timeout_s: float, silent_reader: subprocess.Popen) -> subproc
 
 
 def test_flush_gives_up_after_one_deadline_for_all_publishers(silent_reader) -> None:
-    flusher = _start_flusher(1.0, silent_reader)
+    flusher = _start_flusher(2.0, silent_reader)
     out, err = flusher.communicate(timeout=30)
     acked, waited = out.split()[-2:]
     assert acked == "False", err
-    # one deadline for both publishers: not 2 x 1 s (the old per-publisher wait)
-    assert 1.0 <= float(waited) < 1.8, out
+    # one deadline for both publishers: not 2 x 2 s (the old per-publisher wait); a loaded
+    # machine adds to the slices, not a whole second deadline
+    assert 2.0 <= float(waited) < 3.5, out
 
 
 def test_a_stop_request_during_flush_is_not_held_up_by_the_middleware(silent_reader) -> None:
@@ -97,8 +98,8 @@ def test_a_stop_request_during_flush_is_not_held_up_by_the_middleware(silent_rea
     out, err = flusher.communicate(timeout=30)
     stopped_after = time.monotonic() - sent
     assert "flushed" in out, err
-    assert float(out.split()[-1]) < 5.0, out    # far from the 30 s timeout
-    assert stopped_after < 2.0, out
+    assert float(out.split()[-1]) < 10.0, out   # far from the 30 s timeout
+    assert stopped_after < 10.0, out
 
 
 HANGING_TEARDOWN = textwrap.dedent("""

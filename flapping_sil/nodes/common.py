@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import signal
 import sys
+import threading
+import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -196,8 +200,6 @@ def flush(*publishers, timeout_s: float = 5.0) -> bool:
     One deadline for all publishers, waited for in short slices: the wait is in the
     middleware, where no signal handler runs, so a SIGINT during it must not wait for the
     whole timeout (seen in CI: a node stuck there outlived SIGINT and SIGTERM)."""
-    import time
-
     import rclpy
     from rclpy.duration import Duration
 
@@ -350,8 +352,6 @@ def _exit_if_teardown_hangs(name: str, code: int) -> None:
     Its work is done and its messages flushed: a middleware that hangs while destroying
     the node (seen in CI: a finished node outlived SIGINT and SIGTERM, was killed, and a
     complete run counted as failed) must not turn that into a failure."""
-    import os
-    import threading
 
     def abandon() -> None:
         print(f"[{name}] middleware teardown still running after {TEARDOWN_LIMIT_S:g} s: exiting without it",
@@ -368,9 +368,6 @@ def _ignore_further_interrupts() -> None:
     """The node is stopping: a second SIGINT (ros2 launch sends one after its first) must
     not break the teardown with a KeyboardInterrupt traceback; SIGKILL still ends it, and
     a teardown that hangs ends after TEARDOWN_LIMIT_S."""
-    import signal
-    import threading
-
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
@@ -385,8 +382,6 @@ def _report_start_failure(program: str, message: str) -> None:
     finished constructing; one of the same name in this process gets nothing delivered,
     seen with Fast DDS), the status named as the real node; a best effort: the exit
     status already says it."""
-    import time
-
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
