@@ -37,6 +37,11 @@ ROBOT_TOPICS = (TOPIC_IMU, TOPIC_GROUND_TRUTH, TOPIC_ACTUATOR_STATE, TOPIC_MOCAP
 #: (/clock holds what the clock node made of it; docs/architecture.md).
 TOPIC_SIM_TICK = "/sim/tick"
 
+#: The recorder's progress through a lockstep run (std_msgs/UInt64: the sim time [ns] every
+#: per-tick topic of the robot has reached), under the robot's namespace: the plant's
+#: back-pressure (nodes/step_gate.py), not recorded.
+TOPIC_RECORDER_PROGRESS = "/recorder/progress"
+
 
 def relative(topic: str) -> str:
     """The name a node uses for ``topic``: relative for a robot topic, as is for a global one."""
@@ -116,10 +121,24 @@ def tf_every(tf_rate_hz: float, control_rate_hz: float) -> int:
     return every
 
 
-#: History depth of the lockstep topics and /clock: a reliable keep-last writer drops its
+#: History depth of the real-time links (and of /tf): a reliable keep-last writer drops its
 #: oldest sample when a slow reader (the recorder, on a busy machine) has not acknowledged
 #: it yet, so this many ticks (8 s at 512 Hz) of lag are allowed before anything is lost.
 LAG_TICKS = 4096
+
+#: Lockstep: how far (ticks) the plant may run ahead of what the recorder has received
+#: (``recorder/progress``) before it waits for it: the recorder's back-pressure, so no
+#: recorder lag, however long, loses a message.
+RECORDER_LAG_TICKS = 256
+
+#: History depth of the lockstep topics: the recorder's allowed lag and as much again for
+#: the ticks in flight. Shallow on purpose: a transient-local writer serves a late
+#: volatile reader (rclpy's default profile) only once its history is full (Fast DDS 3.2,
+#: measured: docs/architecture.md, QoS), so 1 s of sim time rather than 8 s.
+LOCKSTEP_DEPTH = 2 * RECORDER_LAG_TICKS
+
+#: The recorder reports its progress every this many ticks (and at its end).
+RECORDER_PROGRESS_EVERY = 16
 
 
 # -- QoS, chosen per topic and mode (docs/architecture.md, "QoS"); nodes/common.py turns
@@ -139,10 +158,11 @@ class TopicQos:
 
 # Lockstep: every message matters and each tick waits for it, so reliable; transient local
 # so a node that matches a moment late still gets the first ticks (they key everything by
-# tick and ignore what they had); LAG_TICKS deep so a reader the middleware has to resend
-# to (the recorder on a loaded machine) loses nothing within 8 s of lag.
-_LOCKSTEP = TopicQos("reliable", "transient_local", LAG_TICKS,
-                     "each tick waits for it; late joiners get the first ticks; 8 s of recorder lag lose nothing")
+# tick and ignore what they had: a volatile reader can lose a writer's first sample when it
+# comes before the writer's first heartbeat, measured here in one of two runs);
+# LOCKSTEP_DEPTH deep, which the recorder's back-pressure makes enough for any lag.
+_LOCKSTEP = TopicQos("reliable", "transient_local", LOCKSTEP_DEPTH,
+                     "each tick waits for it; late joiners get the first ticks; the recorder holds the plant back")
 # Real time: a robot's own links. The mocap stream comes over a radio link that drops
 # packets: sensor-data QoS (best effort, the latest few), which the autopilot tolerates.
 # On-board signals and the simulator's own truth are reliable, volatile and shallow: a

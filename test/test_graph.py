@@ -215,6 +215,49 @@ def test_killed_logger_stops_the_flight_unless_told_to_fly_on(tmp_path):
     assert code == 1 and "run complete" in text and "logger: exit -9" in text, text[-2000:]
 
 
+def test_a_paused_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
+    """The recorder's back-pressure: with the logger stopped (SIGSTOP) for 4 s, far longer than
+    the lockstep writers' history (LOCKSTEP_DEPTH ticks) lasts at full speed, the plant waits
+    at most RECORDER_LAG_TICKS ahead of it, and once it goes on the bag has every tick."""
+    import os
+    import signal
+    import subprocess
+
+    from flapping_sil.nodes.logger_node import TOPICS
+
+    path = short_scenario(tmp_path, duration=8.0)
+    n = 8 * 512
+    log, paused = io.StringIO(), []
+
+    def pause() -> None:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            out = subprocess.run(["pgrep", "-f", f"flapping_sil.nodes.logger_node.*{path}"],
+                                 capture_output=True, text=True).stdout.split()
+            if out and "graph discovered" in log.getvalue():
+                time.sleep(0.5)
+                os.kill(int(out[0]), signal.SIGSTOP)
+                paused.append(time.monotonic())
+                time.sleep(4.0)
+                os.kill(int(out[0]), signal.SIGCONT)
+                return
+            time.sleep(0.05)
+
+    pauser = threading.Thread(target=pause)
+    pauser.start()
+    code = run_graph(path, 0, bag=tmp_path / "bag", log=log)
+    pauser.join()
+    assert code == 0 and paused, log.getvalue()[-2000:]
+    assert topics.LOCKSTEP_DEPTH < 4.0 * 512        # the pause outlasts the history: only waiting saves it
+    meta = (tmp_path / "bag" / "metadata.yaml").read_text()
+    import yaml
+    counts = {t["topic_metadata"]["name"]: t["message_count"]
+              for t in yaml.safe_load(meta)["rosbag2_bagfile_information"]["topics_with_message_count"]}
+    for topic, (_, _, per_tick) in TOPICS.items():
+        if per_tick:
+            assert counts.get(topic) == n, (topic, counts.get(topic))
+
+
 def test_the_watchdogs_exit_code_is_the_runs(tmp_path):
     # a "controller" that never answers (a module without a node): the plant's start-up
     # watchdog ends the run with 3, and run says so with the same code
@@ -715,6 +758,11 @@ def test_the_qos_table_in_the_docs_is_the_one_the_nodes_use():
         for mode, cell in (("lockstep", lockstep), ("realtime", realtime)):
             q = topics.topic_qos(topic, mode)
             assert cell.startswith(f"{q.reliability}, {q.durability}, depth {q.depth}"), (topic, mode, cell)
+    from flapping_sil.nodes.step_gate import PROGRESS_QOS
+    q = PROGRESS_QOS
+    progress = f"| `{topics.TOPIC_RECORDER_PROGRESS}` (each robot's, lockstep) | {q.reliability.name.lower()}, " \
+               f"{q.durability.name.lower()}, depth {q.depth} |"
+    assert progress in text
 
 
 def test_a_default_qos_subscriber_gets_the_realtime_imu(tmp_path):
@@ -748,6 +796,68 @@ def test_a_default_qos_subscriber_gets_the_realtime_imu(tmp_path):
     assert imu_ticks and max(imu_ticks) >= n - 12, (len(imu_ticks), imu_ticks[:5])
     assert len(imu_ticks) >= 0.3 * (n - min(imu_ticks)), (len(imu_ticks), min(imu_ticks))
     assert mocap
+
+
+def test_a_default_qos_subscriber_gets_the_lockstep_imu(tmp_path):
+    """rclpy's default profile (reliable, volatile, 10) gets the lockstep /imu: one there
+    before the run from the start, a new participant joining mid-flight at once, as the
+    shallow transient-local history has filled (a 4096-deep one held it back for 8 s,
+    docs/architecture.md, QoS); and a reader that cannot match (transient local of the
+    volatile /tf) does not hold up the start."""
+    from rclpy.context import Context
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from sensor_msgs.msg import Imu
+    from tf2_msgs.msg import TFMessage
+
+    def tick(m) -> int:
+        return common.tick_of_stamp(m.header.stamp, 1 / 512)
+
+    early, late, joined_at = [], [], []
+    spinners = []
+
+    def spin(node, context) -> None:
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        threading.Thread(target=executor.spin, daemon=True).start()
+        spinners.append((executor, node, context))
+
+    def join_late() -> None:               # its own context: a participant new to the graph
+        context = Context()
+        rclpy.init(context=context)
+        node = rclpy.create_node("late_listener", context=context)
+        node.create_subscription(Imu, topics.TOPIC_IMU, lambda m: late.append((tick(m), time.monotonic())),
+                                QoSProfile(depth=10))
+        joined_at.append(time.monotonic())
+        spin(node, context)
+
+    def on_early(m) -> None:
+        early.append(tick(m))
+        if len(early) == 2 * topics.LOCKSTEP_DEPTH:
+            threading.Thread(target=join_late).start()
+
+    rclpy.init()
+    node = rclpy.create_node("default_qos_listener")
+    node.create_subscription(Imu, topics.TOPIC_IMU, on_early, QoSProfile(depth=10))
+    node.create_subscription(TFMessage, topics.TOPIC_TF, lambda m: None,
+                             QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    spin(node, None)
+    log = io.StringIO()
+    try:
+        code = run_graph(short_scenario(tmp_path, duration=4.0), 0, log=log)
+    finally:
+        for executor, spun, context in spinners:
+            executor.shutdown()
+            spun.destroy_node()
+            rclpy.shutdown(context=context)
+    assert code == 0, log.getvalue()[-2000:]
+    n = 4 * 512
+    # a volatile reader may lose a writer's very first sample (it can come before the
+    # writer's first heartbeat: the graph's own readers are transient local for that), and
+    # a depth-10 reader slower than the graph some between; none are held back
+    assert early[0] <= 1 and max(early) == n - 1, (early[:5], max(early))
+    assert len(early) >= 0.3 * n, len(early)
+    # (discovery of a new participant takes a moment; a 4096-deep history sent nothing at all)
+    assert late and late[0][1] - joined_at[0] < 3.0 and late[-1][0] == n - 1, (late[:3], joined_at)
 
 
 def test_in_real_time_the_autopilot_goes_on_without_lost_mocap_samples(tmp_path):

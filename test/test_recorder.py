@@ -207,7 +207,7 @@ def test_discovered_topics_are_recorded_with_the_offered_qos(flight):
     assert [p["reliability"] for p in best_effort["topic_metadata"]["offered_qos_profiles"]] == ["best_effort"]
     # the SIL's topics keep the QoS their publishers offer
     imu = topics[sil_topics.TOPIC_IMU]["topic_metadata"]["offered_qos_profiles"]
-    assert [p["durability"] for p in imu] == ["transient_local"]
+    assert [p["durability"] for p in imu] == [sil_topics.topic_qos(sil_topics.TOPIC_IMU, "lockstep").durability]
 
 
 def test_flight_bag_reads_with_rosbags(flight):

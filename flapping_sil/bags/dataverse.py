@@ -27,8 +27,8 @@ from flapping_sil.bags import cdr
 from flapping_sil.bags.nimble_structs import (DataverseError, FileRuns, ImportOptions, Run, Stream,
                                               attitude_quaternion, interpolate_angle, read_file)
 from flapping_sil.bags.writer import COMPRESSIONS, BagWriter, BagWriteError, qos_profile
-from flapping_sil.topics import (FRAME_BASE_LINK, FRAME_IMU, FRAME_MOCAP, LAG_TICKS, TOPIC_ACTUATOR_STATE, TOPIC_IMU,
-                                 TOPIC_MOCAP, TOPIC_SETPOINT)
+from flapping_sil.topics import (FRAME_BASE_LINK, FRAME_IMU, FRAME_MOCAP, TOPIC_ACTUATOR_STATE, TOPIC_IMU,
+                                 TOPIC_MOCAP, TOPIC_SETPOINT, topic_qos)
 
 __all__ = ["DataverseError", "ImportOptions", "ImportReport", "RunBag", "TOPICS", "import_dataverse", "write_run"]
 
@@ -40,7 +40,8 @@ TOPICS = {TOPIC_MOCAP: "nav_msgs/msg/Odometry", TOPIC_IMU: "sensor_msgs/msg/Imu"
           TOPIC_SETPOINT: "flapping_sil/msg/PilotSetpoint", TOPIC_ACTUATOR_STATE: "sensor_msgs/msg/JointState",
           TOPIC_RAW_COMMANDS: "sensor_msgs/msg/JointState"}
 # As the SIL's logger records the lockstep topics, so a replay offers the same QoS.
-QOS = qos_profile(depth=LAG_TICKS, durability="transient_local")
+_LOCKSTEP = topic_qos(TOPIC_IMU, "lockstep")
+QOS = qos_profile(depth=_LOCKSTEP.depth, reliability=_LOCKSTEP.reliability, durability=_LOCKSTEP.durability)
 MODE_CLOSED_LOOP = 0
 CONTROL_RATE_HZ = 512.0   # Paparazzi main loop (Kajak et al. 2019 §4.1): PilotSetpoint.tick
 

@@ -25,7 +25,6 @@ from __future__ import annotations
 import sys
 import time
 from functools import partial
-from typing import Callable
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -42,6 +41,7 @@ from flapping_sil import topics
 from flapping_sil.config import ConfigError
 from flapping_sil.engine.sim_clock import ClockArbiter, may_step, tick_ns
 from flapping_sil.nodes import common
+from flapping_sil.nodes.step_gate import StepGate
 
 #: The clock and the robots' reports: only the newest value matters (time only grows), so
 #: a reader keeps one; reliable, so the last one (a robot's end) is never lost; transient
@@ -66,58 +66,34 @@ def tick_topic(robot: str) -> str:
     return robot.rstrip("/") + topics.TOPIC_SIM_TICK
 
 
-class ArbitratedClock:
+class ArbitratedClock(StepGate):
     """An arbitrated plant's side of the clock node: report each published tick, and hold a
     step past tick k until ``/clock`` has reached t_k (the step then runs from the clock's callback,
     followed by what was deferred meanwhile: with the one-tick delay, the next command may come first)."""
 
     def __init__(self, node: Node, dt: float, n_ticks: int) -> None:
+        super().__init__()
         self.dt = dt
         self.end_ns = tick_ns(n_ticks, dt)
         self.pub = node.create_publisher(UInt64MultiArray, topics.TOPIC_SIM_TICK.lstrip("/"),
                                          common.topic_qos(topics.TOPIC_SIM_TICK, "lockstep"))
         node.create_subscription(Clock, common.TOPIC_CLOCK, self.on_clock, LATEST_QOS)
         self.clock_ns = -1
-        self._held: tuple[int, Callable[[], None]] | None = None
-        self._held_since = 0.0
-        self._deferred: list[Callable[[], None]] = []
 
     def report(self, k: int) -> None:
         """This robot has reached tick k (k = n_ticks: its flight is done)."""
         self.pub.publish(UInt64MultiArray(data=[tick_ns(k, self.dt), self.end_ns]))
 
-    def hold(self, k: int, step: Callable[[], None]) -> bool:
-        """True when stepping past tick k must wait for the clock; ``step`` runs once it may."""
-        if may_step(k, self.dt, self.clock_ns):
-            return False
-        self._held = (k, step)
-        self._held_since = time.perf_counter()
-        return True
-
-    def defer(self, call: Callable[[], None]) -> None:
-        """Run ``call`` after the held step."""
-        self._deferred.append(call)
-
-    @property
-    def holding(self) -> bool:
-        return self._held is not None
-
-    def waited(self) -> float:
-        return time.perf_counter() - self._held_since
+    def allows(self, k: int) -> bool:
+        return may_step(k, self.dt, self.clock_ns)
 
     def awaited(self) -> str:
-        k = self._held[0] if self._held is not None else -1
-        return f"/clock to reach tick {k} ({tick_ns(k, self.dt) * 1e-9:.3f} s)"
+        k = self.held_tick
+        return f"/clock to reach tick {k} ({tick_ns(k, self.dt) * 1e-9:.3f} s) (is the clock node running?)"
 
     def on_clock(self, msg: Clock) -> None:
         self.clock_ns = max(self.clock_ns, nanoseconds(msg))
-        if self._held is not None and may_step(self._held[0], self.dt, self.clock_ns):
-            _, step = self._held
-            self._held = None
-            deferred, self._deferred = self._deferred, []
-            step()
-            for call in deferred:                # each may hold again, deferring the rest anew
-                call()
+        self.release()
 
 
 class ClockNode(Node):

@@ -14,7 +14,8 @@ from typing import Any, Callable, Sequence
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSCompatibility, QoSProfile, ReliabilityPolicy,
+                       qos_check_compatible)
 
 from flapping_sil.config import ConfigError, check_value
 from flapping_sil.engine.batch import EngineSettings, RunSpec
@@ -263,9 +264,13 @@ def when_ready(node: Node, wanted: Sequence[str], publishers: Sequence[Any], the
 
 def matched_everyone(node: Node, publisher) -> bool:
     """True once ``publisher`` is matched with every reader the graph knows on its topic
-    (a logger started before the graph must not miss the first tick). The publisher's own
-    resolved name: count_subscribers does not apply remappings (/clock into a namespace)."""
-    return publisher.get_subscription_count() >= node.count_subscribers(publisher.topic_name)
+    whose QoS it can match (a logger started before the graph must not miss the first tick;
+    a reader asking for more than is offered, e.g. transient local of the volatile /tf,
+    never matches and is not waited for). The publisher's own resolved name: graph queries
+    do not apply remappings (/clock into a namespace)."""
+    readers = [info for info in node.get_subscriptions_info_by_topic(publisher.topic_name)
+               if qos_check_compatible(publisher.qos_profile, info.qos_profile)[0] != QoSCompatibility.ERROR]
+    return publisher.get_subscription_count() >= len(readers)
 
 
 def set_watchdog_timeout(node: Node, params: list) -> SetParametersResult:

@@ -47,15 +47,17 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.validate_namespace import validate_namespace
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import UInt64MultiArray
+from std_msgs.msg import UInt64, UInt64MultiArray
 from tf2_msgs.msg import TFMessage
 
 from flapping_sil import topics as sil_topics
+from flapping_sil.bags.progress import ProgressError, RecorderProgress
 from flapping_sil.bags.schemas import UnknownType
 from flapping_sil.bags.writer import INFINITE, BagWriteError, BagWriter, qos_profile
 from flapping_sil.config import ConfigError
 from flapping_sil.msg import ActuatorCommand, AutopilotStatus, PilotSetpoint
 from flapping_sil.nodes import common
+from flapping_sil.nodes.step_gate import PROGRESS_QOS
 
 WRITE_FAILED = 4   # exit code: the bag could not be written
 
@@ -233,6 +235,7 @@ class LoggerNode(Node):
         self.drain_timeout = self.get_parameter("drain_timeout_s").value
 
         self.counts: dict[str, int] = {}                 # topic -> messages received and handed to the writer
+        self.progress: dict[str, tuple[RecorderProgress, Any]] = {}   # per-tick topic -> its robot's progress
         self.in_bag: dict[str, int] = {}                 # topic -> messages in the bag, once it is closed
         self._last_log_time = 0
         self.types: dict[str, str] = {}                  # subscribed topic -> type
@@ -262,6 +265,10 @@ class LoggerNode(Node):
         for topic, root in self.sil_topics.items():
             if self.selection.wants(topic):
                 self.subscribe(topic, TOPICS[root][1], [known_offered(root, self.mode)])
+        # lockstep: each robot's plant waits for what we have received (back-pressure)
+        if self.mode == "lockstep":
+            for namespace in namespaces or [self.get_namespace()]:
+                self._report_progress(namespace, bool(namespaces))
         if not self.selection.default:
             self.create_timer(self.get_parameter("discovery_period_s").value, self.discover)
             self.discover()
@@ -331,6 +338,39 @@ class LoggerNode(Node):
         self._registered.add(topic)
         self.counts.setdefault(topic, 0)
 
+    def _report_progress(self, namespace: str, several: bool) -> None:
+        """Publish, on the robot's recorder/progress, how far its per-tick topics have come."""
+        dt = self.plan.dt if self.plan is not None else None
+        kinds = {}
+        for topic, root in self.sil_topics.items():
+            # several robots: each its own topics (their /clock is the clock node's, global)
+            ours = sil_topics.in_namespace(root, namespace) == topic and root in sil_topics.ROBOT_TOPICS \
+                if several else True
+            if topic in self._subs and TOPICS[root][2] and ours:
+                if root == sil_topics.TOPIC_MOCAP_TICK:
+                    if dt is not None:                  # its data is a tick number
+                        kinds[topic] = "tick"
+                else:
+                    kinds[topic] = "stamp"
+        if not kinds:
+            return
+        name = sil_topics.TOPIC_RECORDER_PROGRESS
+        name = "/" + namespace.strip("/") + name if several else name.lstrip("/")
+        group = (RecorderProgress(kinds, dt), self.create_publisher(UInt64, name, PROGRESS_QOS))
+        self.progress.update({topic: group for topic in kinds})
+
+    def _advance(self, topic: str, data: bytes) -> None:
+        """Note a per-tick message's time; every RECORDER_PROGRESS_EVERY-th, report the robot's progress."""
+        progress, pub = self.progress[topic]
+        try:
+            progress.update(topic, data)
+        except ProgressError as exc:
+            del self.progress[topic], progress.kinds[topic]
+            self.warn(f"{topic}: {exc}; the plant's back-pressure no longer counts it")
+            return
+        if self.counts[topic] % sil_topics.RECORDER_PROGRESS_EVERY == 0 and progress.reached_ns is not None:
+            pub.publish(UInt64(data=progress.reached_ns))
+
     # -- recording ----------------------------------------------------------------------
     def _per_tick(self, topic: str) -> bool:
         """A SIL topic with one message per lockstep tick."""
@@ -364,6 +404,8 @@ class LoggerNode(Node):
                 return
             if not shared:
                 self._last_message = time.monotonic()
+            if topic in self.progress:
+                self._advance(topic, data)
             if per_tick and not self._complete and self.counts[topic] >= self.plan.n_ticks:
                 self._complete = all(self.counts.get(t, 0) >= self.plan.n_ticks for t in self._subs
                                      if self._per_tick(t))

@@ -39,6 +39,7 @@ from flapping_sil.engine.lockstep import PlantSide
 from flapping_sil.msg import ActuatorCommand
 from flapping_sil.nodes import common, convert
 from flapping_sil.nodes.clock_node import ArbitratedClock
+from flapping_sil.nodes.step_gate import RecorderGate
 
 
 #: Discovery time before tick 0 [s]: another graph's plant on the same names must be
@@ -120,6 +121,9 @@ class PlantNode(Node):
 
         # arbitrated, this robot's clock-ish publisher is its tick report to the clock node
         self.clock = ArbitratedClock(self, self.plan.dt, self.plan.n_ticks) if arbitrated else None
+        # lockstep: no further ahead of the recorder than its readers' histories can make up
+        self.recorder = RecorderGate(self, self.plan.dt) if self.mode == "lockstep" else None
+        self.gates = [gate for gate in (self.recorder, self.clock) if gate is not None]
         self.pub_clock = self.clock.pub if arbitrated else self.create_publisher(Clock, common.TOPIC_CLOCK,
                                                                                   qos(common.TOPIC_CLOCK))
         self.pub_imu = self.create_publisher(Imu, common.TOPIC_IMU, qos(common.TOPIC_IMU))
@@ -285,8 +289,9 @@ class PlantNode(Node):
             self.silent_since = time.perf_counter()
 
     def on_command(self, msg: ActuatorCommand, info: dict) -> None:
-        if self.clock is not None and self.clock.holding:
-            self.clock.defer(lambda: self.on_command(msg, info))   # handled in order once the held step has run
+        held = next((gate for gate in self.gates if gate.holding), None)
+        if held is not None:
+            held.defer(lambda: self.on_command(msg, info))   # handled in order once the held step has run
             return
         gid = bytes(info["publisher_gid"]["data"]) if info.get("publisher_gid") else b""
         if self.started and gid not in self.controller_gids:
@@ -337,8 +342,8 @@ class PlantNode(Node):
             self.report(DiagnosticStatus.OK, f"actuator commands back at tick {self.side.k}")
 
     def step(self, command: np.ndarray) -> None:
-        if self.clock is not None and self.clock.hold(self.side.k, lambda: self.step(command)):
-            return                              # stepped once /clock has reached this tick
+        if any(gate.hold(self.side.k, lambda: self.step(command)) for gate in self.gates):
+            return                              # stepped once the recorder / the clock allows it
         self.side.advance(command)
         if self.side.k >= self.plan.n_ticks:
             if self.clock is not None:
@@ -362,10 +367,13 @@ class PlantNode(Node):
     def on_watchdog(self) -> None:
         if self.finished:
             return
-        if self.clock is not None and self.clock.holding:
-            # the controller has answered; the other robots are late, and the clock node watches them
-            if self.clock.waited() >= self.startup_timeout:
-                message = f"no {self.clock.awaited()} in {self.clock.waited():.2f} s (is the clock node running?)"
+        if self.recorder is not None:
+            self.recorder.release()              # a recorder that left the graph holds nobody back
+        held = next((gate for gate in self.gates if gate.holding), None)
+        if held is not None:
+            # the controller has answered; the recorder or the other robots are late
+            if held.waited() >= self.startup_timeout:
+                message = f"waited {held.waited():.2f} s for {held.awaited()}"
                 self.report(DiagnosticStatus.ERROR, message + ": ending the run")
                 self.get_logger().error(message + ": ending the run")
                 self.finish(3, "watchdog")
