@@ -13,7 +13,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       offered_qos_profiles:
       - history: keep_last
-        depth: 4096
+        depth: 512
         reliability: reliable
         durability: transient_local
         deadline:
@@ -35,7 +35,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       offered_qos_profiles:
       - history: keep_last
-        depth: 4096
+        depth: 512
         reliability: reliable
         durability: transient_local
         deadline:
@@ -57,7 +57,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       offered_qos_profiles:
       - history: keep_last
-        depth: 4096
+        depth: 512
         reliability: reliable
         durability: transient_local
         deadline:
@@ -79,7 +79,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       offered_qos_profiles:
       - history: keep_last
-        depth: 4096
+        depth: 512
         reliability: reliable
         durability: transient_local
         deadline:
