@@ -11,9 +11,14 @@
    the ticks between; with the CPU budget a real-time factor of 5 leaves on this machine;
 4. the graph of (2) with the one-tick computation delay (``engine.command_delay_ticks: 1``,
    as the batch engine models it), where the plant publishes tick k+1 while the
-   autopilot still works on tick k.
+   autopilot still works on tick k;
+5. real time: ``--realtime-flights`` flights of the nominal step (recorded), each with
+   its command-latency histogram, the ticks that flew a late command (the timing
+   contract, engine/realtime.py), the plant's late steps and the largest pitch
+   difference from the lockstep flight (the batch engine, which the lockstep graph
+   equals to 1e-9 rad); with ``--hogs N``, as many busy processes beside it.
 Prints them, the ratios, and one JSON line per headline figure.
-Usage: python benchmarks/bench_graph.py [--round-trips 2000]
+Usage: python benchmarks/bench_graph.py [--round-trips 2000] [--realtime-flights 3] [--hogs 0]
 """
 
 from __future__ import annotations
@@ -115,9 +120,64 @@ def graph_flight(duration_s: float = 5.0, command_delay_ticks: int = 0) -> tuple
     return float(match.group(2)), cpu, int(match.group(1))
 
 
+def realtime_flight(duration_s: float = 5.0) -> dict:
+    """One recorded real-time flight of the nominal step: its timing report and the largest
+    |theta - theta_lockstep| over the ticks."""
+    import math
+
+    import numpy as np
+
+    from flapping_sil.bags.reader import iter_decoded, stamp_ns
+    from flapping_sil.engine.batch import simulate
+    from flapping_sil.engine.scenario import build_runs, load_scenario
+    from flapping_sil.frames import quaternion_to_pitch
+
+    nominal = config_dir() / "scenarios" / "step_30_nominal.yaml"
+    log = io.StringIO()
+    with tempfile.TemporaryDirectory() as tmp:
+        scenario = Path(tmp) / nominal.name
+        text = nominal.read_text().replace("duration_s: 5.0", f"duration_s: {duration_s}")
+        for folder in ("nimble", "autopilot"):
+            text = text.replace(f"params: {folder}/", f"params: {nominal.parent.parent / folder}/")
+        scenario.write_text(text)
+        code = run_graph(scenario, 0, bag=Path(tmp) / "bag", log=log, mode="realtime")
+        loaded = load_scenario(scenario)
+        batch = simulate(build_runs(loaded)[:1], loaded.n_ticks, loaded.settings(), progress=False)["theta"][0]
+        theta = {}
+        for raw, msg in iter_decoded(Path(tmp) / "bag", ["/ground_truth"]):
+            q = msg.pose.pose.orientation
+            theta[round(stamp_ns(msg) * 1e-9 * RATE)] = quaternion_to_pitch(q.w, q.x, q.y, q.z)
+    out = log.getvalue()
+    timing = re.search(r"timing: (\d+) of (\d+) ticks flew a late command(?: \(up to (\d+) ticks late\))?, "
+                       r"(\d+) late plant steps; command latency (.*) \(max ([0-9.]+) ms\)", out)
+    if timing is None:
+        raise SystemExit(f"real-time run reported no timing (exit {code}):\n{out[-3000:]}")
+    ticks = sorted(theta)
+    worst = max(abs(theta[k] - batch[k]) for k in ticks) if ticks else math.nan
+    return {"code": code, "late_command_ticks": int(timing.group(1)), "steps": int(timing.group(2)),
+            "most_ticks_late": int(timing.group(3) or 0), "late_steps": int(timing.group(4)),
+            "histogram": timing.group(5), "latency_max_ms": float(timing.group(6)),
+            "max_pitch_error_deg": math.degrees(worst), "ticks_recorded": len(ticks)}
+
+
+HOG = "while True: pass"
+
+
+def realtime_flights(n: int, hogs: int) -> list[dict]:
+    busy = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(hogs)]
+    try:
+        return [realtime_flight() for _ in range(n)]
+    finally:
+        for proc in busy:
+            proc.kill()
+            proc.wait()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--round-trips", type=int, default=2000)
+    parser.add_argument("--realtime-flights", type=int, default=3, help="real-time flights (0: none)")
+    parser.add_argument("--hogs", type=int, default=0, help="busy processes beside the real-time flights")
     args = parser.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     floor, floor_cpu = round_trips_per_second(args.round_trips)
@@ -145,6 +205,19 @@ def main() -> None:
                       "budget_at_rtf_5": round(budget * 1e6)}))
     print(json.dumps({"metric": "graph_vs_floor", "value": round(graph_steps / floor, 3), "unit": "ratio",
                       "target": 0.7}))
+    if args.realtime_flights:
+        flights = realtime_flights(args.realtime_flights, args.hogs)
+        print(f"(5) real time, {len(flights)} flights of the nominal step, {args.hogs} CPU hogs beside:")
+        for i, f in enumerate(flights):
+            print(f"    flight {i}: exit {f['code']}, {f['late_command_ticks']} of {f['steps']} ticks flew a late "
+                  f"command (up to {f['most_ticks_late']} ticks late), {f['late_steps']} late plant steps, "
+                  f"max |θ - θ_lockstep| {f['max_pitch_error_deg']:.3f}°; latency {f['histogram']} "
+                  f"(max {f['latency_max_ms']:.1f} ms)")
+        clean = sum(f["late_command_ticks"] == 0 for f in flights)
+        print(json.dumps({"metric": "realtime_flights_without_late_commands", "value": clean, "of": len(flights),
+                          "hogs": args.hogs, "target": len(flights)}))
+        print(json.dumps({"metric": "realtime_max_pitch_error", "unit": "deg", "target": 0.5,
+                          "value": round(max(f["max_pitch_error_deg"] for f in flights), 3)}))
 
 
 if __name__ == "__main__":

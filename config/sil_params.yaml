@@ -18,6 +18,7 @@
     bad_command_error_fraction: 0.1   # share of bad commands in a 1 s report that makes it an ERROR (read-only)
     command_delay_ticks: -1     # -1: the scenario's engine.command_delay_ticks; 1: pipelined, one tick late (read-only)
     tf_rate_hz: 128             # odom -> base_link on /tf: the tick rate over a whole number, 0 = none (read-only)
+    timing_violations_allowed: 0   # real time: ticks that may fly a late command before exit code 5 (read-only)
     # wait_for_nodes: [logger]  # first messages wait for these (run --bag / bag:= set it for all four nodes)
     # arbitrated: false         # true: one robot of a multi-robot simulation (run --robot / multi_robot.launch.py set it) (read-only)
 /**/autopilot:

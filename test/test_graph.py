@@ -576,18 +576,79 @@ def test_realtime_watchdog_ends_the_run_when_the_controller_goes_silent(tmp_path
     assert "no actuator command" in out and "Traceback" not in out
 
 
-def test_realtime_mode_is_paced_by_the_wall_clock(tmp_path):
+#: Real-time tests about something else than timing: a loaded 2-core machine misses deadlines
+REALTIME_ANY_TIMING = {"plant": ["timing_violations_allowed:=1000000"]}
+
+
+def test_realtime_mode_is_paced_by_the_wall_clock_and_reports_its_timing(tmp_path):
     path = short_scenario(tmp_path, duration=0.5)
     log = io.StringIO()
-    assert run_graph(path, 0, mode="realtime", log=log) == 0, log.getvalue()
+    assert run_graph(path, 0, mode="realtime", log=log, node_params=REALTIME_ANY_TIMING) == 0, log.getvalue()
     import re
 
-    match = re.search(r"run complete: (\d+) ticks, ([0-9.]+) s simulated in ([0-9.]+) s .* (\d+) overruns",
-                      log.getvalue())
+    match = re.search(r"run complete: (\d+) ticks, ([0-9.]+) s simulated in ([0-9.]+) s .*timing: (\d+) of (\d+) "
+                      r"ticks flew a late command.*, (\d+) late plant steps; command latency (.*) \(max", log.getvalue())
     assert match, log.getvalue()[-2000:]
     ticks, sim, wall = int(match.group(1)), float(match.group(2)), float(match.group(3))
     assert ticks == 256 and sim == pytest.approx(0.5)
-    assert wall >= 0.95 * sim  # never faster than real time; overruns are counted, not hidden
+    assert wall >= 0.95 * sim  # never faster than real time; a late plant catches up, it does not stretch time
+    late, steps = int(match.group(4)), int(match.group(5))
+    assert steps == 256 and 0 <= late <= steps
+    latencies = sum(int(n) for n in re.findall(r"ms: (\d+)", match.group(7)))
+    assert 0 < latencies <= 256          # one per command that reached the plant (the newest of a backlog)
+
+
+def test_a_realtime_run_that_breaks_its_timing_contract_says_so(tmp_path):
+    """The autopilot stopped (SIGSTOP) for 0.3 s: the plant flies on, on its own schedule,
+    with the last command, counts every tick that flew a late command, and ends with exit 5
+    and an ERROR on /diagnostics naming the count; run reports the plant's code."""
+    import os
+    import signal
+    import subprocess
+
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    path = short_scenario(tmp_path, duration=6.0)
+    log, paused, reports = io.StringIO(), [], []
+
+    def pause() -> None:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            out = subprocess.run(["pgrep", "-f", f"flapping_sil.nodes.autopilot_node.*{path}"],
+                                 capture_output=True, text=True).stdout.split()
+            if out and "graph discovered" in log.getvalue():
+                time.sleep(2.5)                 # mid-flight (the schedule starts with the first command)
+                os.kill(int(out[0]), signal.SIGSTOP)
+                time.sleep(0.3)
+                os.kill(int(out[0]), signal.SIGCONT)
+                paused.append(True)
+                return
+            time.sleep(0.05)
+
+    rclpy.init()
+    node = rclpy.create_node("timing_monitor")
+    node.create_subscription(DiagnosticArray, topics.TOPIC_DIAGNOSTICS, reports.append, common.DIAGNOSTICS_QOS)
+    executor = rclpy.executors.SingleThreadedExecutor()
+    executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    pauser = threading.Thread(target=pause)
+    pauser.start()
+    try:
+        code = run_graph(path, 0, mode="realtime", log=log, node_params={"plant": ["watchdog_timeout_s:=5.0"]})
+        pauser.join()
+        time.sleep(0.5)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown()
+    text = log.getvalue()
+    assert paused and code == 5, text[-2000:]
+    assert "timing contract broken" in text and "plant: exit 5" in text, text[-2000:]
+    final = [s for r in reports for s in r.status if s.name == "/plant" and "timing contract broken" in s.message]
+    assert final and final[-1].level == DiagnosticStatus.ERROR
+    values = {kv.key: kv.value for kv in final[-1].values}
+    assert int(values["late_command_ticks"]) >= 0.3 * 512 * 0.9       # at least the paused 0.3 s
+    assert int(values["most_ticks_late"]) >= 0.3 * 512 * 0.9
 
 
 def test_plant_names_the_node_it_still_waits_for(tmp_path):
@@ -784,7 +845,8 @@ def test_a_default_qos_subscriber_gets_the_realtime_imu(tmp_path):
     spinner.start()
     log = io.StringIO()
     try:
-        code = run_graph(short_scenario(tmp_path, duration=3.0), 0, mode="realtime", log=log)
+        code = run_graph(short_scenario(tmp_path, duration=3.0), 0, mode="realtime", log=log,
+                         node_params=REALTIME_ANY_TIMING)
     finally:
         executor.shutdown()
         node.destroy_node()
@@ -858,6 +920,68 @@ def test_a_default_qos_subscriber_gets_the_lockstep_imu(tmp_path):
     assert len(early) >= 0.3 * n, len(early)
     # (discovery of a new participant takes a moment; a 4096-deep history sent nothing at all)
     assert late and late[0][1] - joined_at[0] < 3.0 and late[-1][0] == n - 1, (late[:3], joined_at)
+
+
+def test_in_real_time_tick_0_is_sent_again_until_answered_and_each_node_answers_it_again(tmp_path):
+    """A volatile reader can lose a writer's first sample (docs/architecture.md, QoS), and in
+    real time nobody answers without tick 0 (seen: a run waiting 120 s for its first command).
+    So the plant sends tick 0 again, the same messages, until the controller answers, and the
+    pilot, the mocap (its count only) and the autopilot answer a repeated tick again."""
+    from sensor_msgs.msg import Imu
+
+    from flapping_sil.nodes.autopilot_node import AutopilotNode
+    from flapping_sil.nodes.mocap_node import MocapNode
+    from flapping_sil.nodes.pilot_node import PilotNode
+    from flapping_sil.nodes.plant_node import PlantNode
+
+    path = short_scenario(tmp_path)
+
+    def recorded(pub) -> list:
+        sent = []
+        pub.publish = sent.append              # what the node hands its publisher
+        return sent
+
+    rclpy.init(args=["--ros-args", "-p", f"scenario:={path}", "-p", "mode:=realtime"])
+    try:
+        plant = PlantNode()
+        plant.started = True
+        imu_sent, truth_sent = recorded(plant.pub_imu), recorded(plant.pub_truth)
+        plant.publish_tick()
+        plant.resend_tick0()
+        plant.resend_tick0()
+        assert len(imu_sent) == 3 and imu_sent[1] is imu_sent[0] and imu_sent[2] is imu_sent[0]
+        assert len(truth_sent) == 3                            # the same sample: no new IMU noise drawn
+        plant.answered = 0                                     # the controller has answered
+        plant.resend_tick0()
+        assert len(imu_sent) == 3
+        imu, truth = imu_sent[0], truth_sent[0]
+        plant.destroy_node()
+
+        pilot = PilotNode()
+        setpoints = recorded(pilot.pub)
+        pilot.on_imu(imu)
+        pilot.on_imu(imu)
+        assert len(setpoints) == 2 and setpoints[1] is setpoints[0] and setpoints[0].tick == 0
+        pilot.destroy_node()
+
+        mocap = MocapNode()
+        samples, counts = recorded(mocap.pub), recorded(mocap.pub_tick)
+        mocap.on_truth(truth)
+        mocap.on_truth(truth)
+        assert len(counts) == 2 and counts[1] is counts[0] and list(counts[0].data)[0] == 0
+        assert len(samples) == mocap.sent                      # a sample is never sent twice
+        mocap.destroy_node()
+
+        autopilot = AutopilotNode()
+        commands = recorded(autopilot.pub_cmd)
+        recorded(autopilot.pub_status)
+        autopilot.k = 1                                        # it has answered tick 0 ...
+        autopilot.last_answer = [(autopilot.pub_cmd, "command 0")]
+        autopilot.on_imu(imu)                                  # ... and gets tick 0 again
+        assert commands == ["command 0"]
+        autopilot.destroy_node()
+    finally:
+        rclpy.shutdown()
 
 
 def test_in_real_time_the_autopilot_goes_on_without_lost_mocap_samples(tmp_path):

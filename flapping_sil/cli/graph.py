@@ -106,7 +106,7 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
     realtime; None: the params file's, else lockstep) is set on every node, whose QoS and
     clock depend on it. A node that fails stops
     the flight at once — the logger too, unless ``keep_flying_unrecorded`` — and the exit
-    status is the plant's when it failed (3: its watchdog), else the failed node's (2: a
+    status is the plant's when it failed (3: its watchdog; 5: real time, late commands), else the failed node's (2: a
     configuration error), else 1."""
     ns_args = namespace_args(namespace)
     if mode is not None and mode not in MODES:

@@ -50,6 +50,8 @@ class AutopilotNode(Node):
         self.mocap_samples: list[MocapSample] = []  # received, not yet handed to the loop
         self.skipped = 0                             # ticks whose inputs never came (real time)
         self.mocap_lost = 0                          # mocap samples announced but never received (real time)
+        self.unsent = 0                              # ticks computed but not sent: a newer one waited (real time)
+        self.last_answer: list = []                  # (publisher, message) of the last tick answered
         self.finished = False
         self.exit_code = 0
         self._declare_tunables()
@@ -102,6 +104,9 @@ class AutopilotNode(Node):
         if k >= self.k:
             self.imu[k] = convert.imu_vector(msg)
             self.try_step()
+        elif k == self.k - 1 and self.last_answer:
+            for pub, out in self.last_answer:        # the plant sent its tick again: so do we
+                pub.publish(out)
 
     def on_truth(self, msg: Odometry) -> None:
         k = common.tick_of_stamp(msg.header.stamp, self.plan.dt)
@@ -150,6 +155,12 @@ class AutopilotNode(Node):
             sp = self.setpoints.pop(k)
             command, status = self.side.step(y if y is not None else np.zeros(self.plan.run.plant.n_output),
                                              self.imu.pop(k), arrived, sp)
+            self.k = k + 1
+            if self.plan.mode == "realtime" and self.k < self.plan.n_ticks and self.ready(self.k):
+                # behind in real time: the numerics of every tick, the command of the newest only
+                # (an older one would miss its step anyway, and publishing is what costs)
+                self.unsent += 1
+                continue
             stamp = common.stamp_of_tick(k, self.plan.dt)
             cmd = ActuatorCommand(tick=k, dihedral=float(command[0]), frequency_left=float(command[1]),
                                   frequency_right=float(command[2]))
@@ -163,10 +174,13 @@ class AutopilotNode(Node):
                                  attitude_source=self.side.params.attitude_source)
             st.header.stamp = stamp
             self.pub_status.publish(st)
-            self.k = k + 1
+            self.last_answer = [(self.pub_cmd, cmd), (self.pub_status, st)]
             if self.k >= self.plan.n_ticks:
                 if self.mocap_lost:
                     self.get_logger().warning(f"{self.mocap_lost} mocap samples never arrived (best effort in real time)")
+                if self.unsent:
+                    self.get_logger().warning(f"behind in real time: {self.unsent} ticks computed but their "
+                                              "commands not sent (a newer tick was waiting)")
                 common.flush(self.pub_cmd, self.pub_status)
                 self.finished = True
 

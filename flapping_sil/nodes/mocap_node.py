@@ -34,6 +34,7 @@ class MocapNode(Node):
         self.pitch = convert.PitchUnwrapper(theta0)
         self.next_tick = 0
         self.sent = 0
+        self.last: UInt64MultiArray | None = None   # the last tick's count, for a repeated tick
         self.finished = False
         self.exit_code = 0
         mode = self.plan.mode
@@ -48,6 +49,11 @@ class MocapNode(Node):
 
     def on_truth(self, msg: Odometry) -> None:
         k = common.tick_of_stamp(msg.header.stamp, self.plan.dt)
+        if k == self.next_tick - 1 and self.last is not None:
+            # the plant sent its tick again (real time, start): so do we, the count only (a
+            # sample sent twice would be counted twice; a lost one is lost, as in real time)
+            self.pub_tick.publish(self.last)
+            return
         if k < self.next_tick or (k > self.next_tick and self.plan.mode == "lockstep"):
             return                  # had it; in lockstep nothing is skipped (in real time a late tick may be)
         pose = convert.pose_vector(msg, self.pitch(msg.pose.pose.orientation))
@@ -55,7 +61,8 @@ class MocapNode(Node):
             stamp = common.stamp_of_time(sample.exposure_time)
             self.pub.publish(convert.mocap_message(sample, stamp, self.params, self.frames))
             self.sent += 1
-        self.pub_tick.publish(UInt64MultiArray(data=[k, self.sent]))
+        self.last = UInt64MultiArray(data=[k, self.sent])
+        self.pub_tick.publish(self.last)
         self.next_tick = k + 1
         if self.next_tick >= self.plan.n_ticks:
             common.flush(self.pub, self.pub_tick)

@@ -26,6 +26,7 @@ class PilotNode(Node):
         run = self.plan.run
         self.side = PilotSide(run, self.plan.settings, float(run.initial_state[run.plant.state_names.index("theta")]))
         self.next_tick = 0
+        self.last: PilotSetpoint | None = None      # the last answer, for a repeated tick
         self.finished = False
         self.exit_code = 0
         mode = self.plan.mode
@@ -38,6 +39,9 @@ class PilotNode(Node):
 
     def on_imu(self, msg: Imu) -> None:
         k = common.tick_of_stamp(msg.header.stamp, self.plan.dt)
+        if k == self.next_tick - 1 and self.last is not None:
+            self.pub.publish(self.last)         # the plant sent its tick again (real time, start): so do we
+            return
         if k < self.next_tick or (k > self.next_tick and self.plan.mode == "lockstep"):
             return                  # had it; in lockstep nothing is skipped (in real time a late tick may be)
         sp = self.side.setpoint(k, msg.angular_velocity.y)
@@ -45,6 +49,7 @@ class PilotNode(Node):
                             frequency=sp["freq_sp"])
         out.header.stamp = msg.header.stamp
         self.pub.publish(out)
+        self.last = out
         self.next_tick = k + 1
         if self.next_tick >= self.plan.n_ticks:
             common.flush(self.pub)

@@ -3,7 +3,10 @@
 Lockstep (default): publish /clock, /imu, /ground_truth, /actuator_state for tick k
 (and /tf at ``tf_rate_hz``), wait for the autopilot's command for tick k, integrate to
 k+1, repeat, as fast as the graph answers; /tf_static goes out once, at start. Real
-time: the same at 512 Hz wall clock with the newest command, counting overruns. A
+time: the same on the plant's own fixed 512 Hz wall-clock schedule, each step flying the
+command due at its tick if it arrived in time (engine/realtime.py: late commands, command
+latency and late steps are counted and reported; more late commands than
+``timing_violations_allowed`` end the run with exit code 5, the timing contract broken). A
 watchdog reports a silent autopilot on /diagnostics and, as configured, holds the last
 command or ends the run (exit code 3).
 
@@ -36,6 +39,7 @@ from tf2_msgs.msg import TFMessage
 
 from flapping_sil import topics
 from flapping_sil.engine.lockstep import PlantSide
+from flapping_sil.engine.realtime import CommandTimeline, TimingReport
 from flapping_sil.msg import ActuatorCommand
 from flapping_sil.nodes import common, convert
 from flapping_sil.nodes.clock_node import ArbitratedClock
@@ -45,6 +49,10 @@ from flapping_sil.nodes.step_gate import RecorderGate
 #: Discovery time before tick 0 [s]: another graph's plant on the same names must be
 #: known by then to be refused (Fast DDS on one machine finds its peers in ~0.1-0.3 s).
 DISCOVERY_SETTLE_S = 0.5
+#: Exit code of a real-time run whose timing contract was broken (too many late commands).
+TIMING_VIOLATED = 5
+#: Real time, before the controller's first answer: tick 0 is sent again this often [s].
+TICK0_RESEND_S = 1.0
 
 
 class PlantNode(Node):
@@ -72,12 +80,16 @@ class PlantNode(Node):
             description="false: this plant owns /clock; true: one robot of a multi-robot simulation, whose /clock the "
                         "clock node publishes: report each tick on sim/tick, step past tick k once /clock has reached it",
             read_only=True))
+        self.declare_parameter("timing_violations_allowed", 0, ParameterDescriptor(
+            description="real time: ticks that may fly a late command (one that missed its step) before the "
+                        "run counts as not the lockstep flight: exit code 5 and an ERROR status",
+            integer_range=[IntegerRange(from_value=0, to_value=1 << 40, step=1)], read_only=True))
         self.declare_parameter("tf_rate_hz", topics.TF_RATE_HZ, ParameterDescriptor(
             description="rate of odom -> base_link on /tf [Hz, sim time]: the tick rate divided by a whole "
                         "number (512, 256, 128, ...), 0 = no /tf (each message costs plant time in lockstep)",
             integer_range=[IntegerRange(from_value=0, to_value=100000, step=1)], read_only=True))
         self.mode = self.plan.mode
-        self.message_driven = self.mode == "lockstep"     # real time: paced by a timer, plain executor
+        self.message_driven = True       # spun by nodes/spin.py (real time: on its schedule, due_in/on_due)
         self.wait_for_nodes = common.declare_wait_for_nodes(self)
         self.action = self.get_parameter("watchdog_action").value
         if self.action not in ("stop", "hold"):
@@ -93,6 +105,7 @@ class PlantNode(Node):
         self.timeout = self.get_parameter("watchdog_timeout_s").value
         self.startup_timeout = self.get_parameter("startup_timeout_s").value
         self.error_fraction = self.get_parameter("bad_command_error_fraction").value
+        self.allowed_violations = self.get_parameter("timing_violations_allowed").value
         try:
             self.tf_every = topics.tf_every(self.get_parameter("tf_rate_hz").value, self.plan.settings.control_rate_hz)
         except ValueError as exc:
@@ -105,15 +118,21 @@ class PlantNode(Node):
         # two ticks in flight. It then applies each command as it comes, one tick late, which
         # is the batch engine's command_delay_ticks = 1 (the first period gets the held command).
         self.pipelined = self.mode == "lockstep" and self.plan.settings.command_delay_ticks == 1
-        settings = dataclasses.replace(self.plan.settings, command_delay_ticks=0) if self.pipelined \
-            else self.plan.settings
+        # in real time the command timeline applies the delay: each step picks the command of its tick
+        settings = dataclasses.replace(self.plan.settings, command_delay_ticks=0) \
+            if self.pipelined or self.mode == "realtime" else self.plan.settings
         self.side = PlantSide(self.plan.run, settings)
         self.command = self.side.held.copy()
         self.rejected = 0                     # non-finite commands, in all
         self.clipped = 0                      # finite commands outside the actuator range, in all
         self.reported = (0, 0, 0)             # (rejected, clipped, tick) at the last bad-command report
         self.bounds = np.array(self.plan.run.plant.input_bounds, dtype=float).reshape(-1, 2)
-        self.overruns = 0
+        self.timeline = CommandTimeline(self.side.held, self.plan.settings.command_delay_ticks)
+        self.timing = TimingReport()
+        self.timing_reported = (0, 0)       # (late command ticks, steps) at the last timing report
+        self.published_ns = np.zeros(self.plan.n_ticks + 1, dtype=np.int64)   # real time: when each tick went out
+        self.schedule_ns = 0                # real time: when tick 0 is due (the first command's arrival)
+        self.last_tick: list = []           # (publisher, message) of the last tick, to send again
         self.finished = False
         self.exit_code = 0
         def qos(topic: str):
@@ -150,6 +169,8 @@ class PlantNode(Node):
         self.start_timer = self.create_timer(0.02, self.on_start_check)
         self.create_timer(0.05, self.on_watchdog)
         self.create_timer(1.0, self.report_bad_commands)
+        if self.mode == "realtime":
+            self.create_timer(1.0, self.report_timing)
 
     def on_start_check(self) -> None:
         """Tick 0 goes out once the graph is discovered: the IMU's readers (pilot and
@@ -204,7 +225,7 @@ class PlantNode(Node):
         if self.pipelined:
             self.step(self.command)                 # tick 1 flies the held command
         if self.mode == "realtime":
-            self.create_timer(self.plan.dt, self.on_realtime_tick)
+            self.create_timer(TICK0_RESEND_S, self.resend_tick0)
 
     def _qualified(self, name: str) -> str:
         """A node name as /namespace/name: a plain name is in this node's namespace."""
@@ -276,15 +297,20 @@ class PlantNode(Node):
         k = self.side.k
         stamp = common.stamp_of_tick(k, self.plan.dt)
         y, imu = self.side.outputs()
-        if self.clock is None:
-            self.pub_clock.publish(Clock(clock=stamp))
-        else:
+        if self.clock is not None:
             self.clock.report(k)
-        self.pub_imu.publish(convert.imu_message(imu, stamp, self.frames))
-        self.pub_truth.publish(convert.ground_truth_message(y, stamp, self.frames))
-        self.pub_joints.publish(convert.actuator_state_message(self.side.x, self.side.plant.state_names, stamp))
+        messages = [] if self.clock is not None else [(self.pub_clock, Clock(clock=stamp))]
+        messages += [(self.pub_imu, convert.imu_message(imu, stamp, self.frames)),
+                    (self.pub_truth, convert.ground_truth_message(y, stamp, self.frames)),
+                    (self.pub_joints, convert.actuator_state_message(self.side.x, self.side.plant.state_names, stamp))]
         if self.pub_tf is not None and k % self.tf_every == 0:
-            self.pub_tf.publish(convert.tf_message(y, stamp, self.frames))
+            messages.append((self.pub_tf, convert.tf_message(y, stamp, self.frames)))
+        for pub, msg in messages:
+            pub.publish(msg)
+        if self.mode == "realtime":
+            self.published_ns[k] = time.time_ns()
+            if k == 0:                           # sent again until the controller answers
+                self.last_tick = messages
         if self.mode == "lockstep" and self.answered >= 0 and not self.holding:
             self.silent_since = time.perf_counter()
 
@@ -314,10 +340,14 @@ class PlantNode(Node):
         if self.bounds.size and np.any((np.array(values) < self.bounds[:, 0]) | (np.array(values) > self.bounds[:, 1])):
             self.clipped += 1                    # the model clips it; reported once a second
         if self.mode == "realtime":
-            if self.answered < 0:                  # the wall clock starts with the controller
+            arrived = int(info.get("received_timestamp") or time.time_ns())
+            if self.answered < 0:                  # the schedule starts with the controller's first answer
                 self.wall_start = time.perf_counter()
-            self.answered = msg.tick
-            self.command = np.array(values)
+                self.schedule_ns = arrived
+            if self.timeline.add(msg.tick, values, arrived) and 0 <= msg.tick < len(self.published_ns) \
+                    and self.published_ns[msg.tick]:
+                self.timing.command_latency((arrived - int(self.published_ns[msg.tick])) * 1e-6)
+            self.answered = max(self.answered, msg.tick)
             self.heard()
             return
         if msg.tick != self.awaited:
@@ -352,17 +382,34 @@ class PlantNode(Node):
         else:
             self.publish_tick()
 
-    def on_realtime_tick(self) -> None:
-        if self.finished or not self.started or self.answered < 0:
-            return
-        due = self.wall_start + self.side.k * self.plan.dt
-        late = time.perf_counter() - due
-        if late > self.plan.dt:
-            # a missed deadline: count it once and re-anchor the schedule, so one stall is
-            # one overrun rather than every later tick (sim time then lags wall time)
-            self.overruns += 1
-            self.wall_start += late
-        self.step(self.command)
+    def due_in(self) -> float | None:
+        """Real time: seconds until the next step is due (nodes/spin.py); None: no schedule yet."""
+        if self.mode != "realtime" or self.finished or not self.started or self.answered < 0:
+            return None
+        due = self.schedule_ns + round((self.side.k + 1) * self.plan.dt * 1e9)
+        return (due - time.time_ns()) * 1e-9
+
+    def on_due(self) -> None:
+        """Every step that is due, each one dt (a plant that ran late catches up, step by
+        step), each flying the command its tick is due (engine/realtime.py)."""
+        now = time.time_ns()
+        dt_ns = self.plan.dt * 1e9
+        while not self.finished:
+            k = self.side.k
+            due = self.schedule_ns + round((k + 1) * dt_ns)
+            if now < due:
+                break
+            command, ticks_late = self.timeline.select(k, due)
+            self.timing.step(ticks_late, (now - due) * 1e-9, self.plan.dt)
+            self.step(command)
+
+    def resend_tick0(self) -> None:
+        """Real time, before the controller's first answer: tick 0 again, the same messages.
+        A volatile reader can lose a writer's first sample (docs/architecture.md, QoS), and
+        without tick 0 nobody answers; the nodes answer a repeated tick again."""
+        if self.started and self.answered < 0 and not self.finished:
+            for pub, msg in self.last_tick:
+                pub.publish(msg)
 
     def on_watchdog(self) -> None:
         if self.finished:
@@ -418,15 +465,38 @@ class PlantNode(Node):
                     foreign_since_last=sum(foreign.values()))
         self.reported = (self.rejected, self.clipped, self.side.k)
 
+    def report_timing(self) -> None:
+        """Real time, once a second while commands come late: how many since the last report
+        (WARN; ERROR once the run has more than ``timing_violations_allowed``)."""
+        late, steps = (self.timing.late_command_ticks - self.timing_reported[0],
+                       self.timing.steps - self.timing_reported[1])
+        self.timing_reported = (self.timing.late_command_ticks, self.timing.steps)
+        if self.finished or not late:
+            return
+        level = DiagnosticStatus.ERROR if self.timing.violated(self.allowed_violations) else DiagnosticStatus.WARN
+        message = (f"{late} of the last {steps} ticks flew a late command (this run: "
+                   f"{self.timing.summary()})")
+        self.report(level, message, late_commands_since_last=late, **self.timing.values())
+        self.get_logger().warning(message, throttle_duration_sec=5.0)
+
     def finish(self, code: int, reason: str) -> None:
         self.report_bad_commands()
         wall = time.perf_counter() - self.wall_start
         sim = self.side.k * self.plan.dt
+        timing = {}
+        if self.mode == "realtime":
+            timing = self.timing.values()
+            if code == 0 and self.timing.violated(self.allowed_violations):
+                code, reason = TIMING_VIOLATED, (f"timing contract broken: {self.timing.late_command_ticks} ticks "
+                                                 f"flew a late command (allowed: {self.allowed_violations}); the "
+                                                 "flight is not the lockstep one")
+                self.get_logger().error(reason)
         self.report(DiagnosticStatus.OK if code == 0 else DiagnosticStatus.ERROR, reason,
-                    real_time_factor=sim / wall if wall > 0 else math.inf)
+                    real_time_factor=sim / wall if wall > 0 else math.inf, **timing)
         self.get_logger().info(f"{reason}: {self.side.k} ticks, {sim:.3f} s simulated in {wall:.3f} s "
                                f"(real-time factor {sim / wall:.2f}), {self.rejected} commands rejected, {self.clipped} clipped, "
-                               f"{self.foreign_total} from other nodes than the controller, {self.overruns} overruns")
+                               f"{self.foreign_total} from other nodes than the controller"
+                               + (f"; timing: {self.timing.summary()}" if self.mode == "realtime" else ""))
         common.flush(self.pub_diag, self.pub_tf_static, *self.tick_publishers)
         self.exit_code = code
         self.finished = True
@@ -435,7 +505,7 @@ class PlantNode(Node):
         status = DiagnosticStatus(level=level, name=self.get_fully_qualified_name(), hardware_id="flapping_sil",
                                   message=message)
         fields = {"tick": self.side.k, "rejected_commands": self.rejected, "clipped_commands": self.clipped,
-                  "overruns": self.overruns, **values}
+                  **values}
         status.values = [KeyValue(key=k, value=f"{v}") for k, v in fields.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = common.stamp_of_tick(self.side.k, self.plan.dt)

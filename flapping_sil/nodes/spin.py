@@ -11,8 +11,11 @@ between calls, and takes every queued message of each ready subscription in one 
 (order within a topic is kept; the nodes key their data by tick, not by arrival across
 topics). Everything else — timers, parameter services, QoS events — still goes through
 the executor, given a turn every ``turn_period_s``, so ``ros2 param set``, the watchdog
-and start-up timers work as before, with up to that much extra latency. Nodes paced by
-timers (the real-time plant, replay) keep the plain executor loop.
+and start-up timers work as before, with up to that much extra latency. A node with a
+schedule of its own (the real-time plant) has ``due_in()`` (seconds to its next
+scheduled work, None: none) and ``on_due()``: the wait ends when that work is due, which
+is then done before anything else, so it runs on time to within the wait's wake-up
+latency, without an rclpy timer's overhead. Replay keeps the plain executor loop.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ def spin_until_finished(node: Node, executor: Executor, turn_period_s: float = T
     sub_handles: list = []
     wait_set = None
     next_turn = 0.0
+    scheduled = hasattr(node, "due_in")
     with ExitStack() as entered:
         entered.enter_context(context.handle)
         while rclpy.ok(context=context) and not getattr(node, "finished", False):
@@ -56,10 +60,18 @@ def spin_until_finished(node: Node, executor: Executor, turn_period_s: float = T
                 executor.spin_once(timeout_sec=turn_period_s)
                 next_turn = 0.0
                 continue
+            wait_s = next_turn - now
+            if scheduled:
+                due = node.due_in()
+                if due is not None and due <= 0:
+                    node.on_due()
+                    continue
+                if due is not None:
+                    wait_s = min(wait_s, due)
             wait_set.clear_entities()
             for handle in sub_handles:
                 wait_set.add_subscription(handle)
-            wait_set.wait(int((next_turn - now) * 1e9))
+            wait_set.wait(max(0, int(wait_s * 1e9)))
             ready = wait_set.get_ready_entities("subscription")
             if not ready:
                 continue
