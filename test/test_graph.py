@@ -180,6 +180,31 @@ def _kill_soon(module: str, path: Path, log: io.StringIO, killed: list) -> threa
     return thread
 
 
+def _pause_soon(module: str, path: Path, log: io.StringIO, after_s: float, for_s: float, paused: list) -> threading.Thread:
+    """SIGSTOP the process running ``module`` on ``path`` ``after_s`` into the flight, and
+    SIGCONT it ``for_s`` later; the pause's start goes into ``paused``."""
+    def pause() -> None:
+        import os
+        import signal
+        import subprocess
+
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            out = subprocess.run(["pgrep", "-f", f"{module}.*{path}"], capture_output=True, text=True).stdout.split()
+            if out and "graph discovered" in log.getvalue():
+                time.sleep(after_s)
+                os.kill(int(out[0]), signal.SIGSTOP)
+                paused.append(time.monotonic())
+                time.sleep(for_s)
+                os.kill(int(out[0]), signal.SIGCONT)
+                return
+            time.sleep(0.05)
+
+    thread = threading.Thread(target=pause)
+    thread.start()
+    return thread
+
+
 def test_killed_controller_stops_the_graph_within_a_second(tmp_path):
     path = short_scenario(tmp_path, duration=30.0)
     log, killed = io.StringIO(), []
@@ -219,32 +244,12 @@ def test_a_paused_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
     """The recorder's back-pressure: with the logger stopped (SIGSTOP) for 4 s, far longer than
     the lockstep writers' history (LOCKSTEP_DEPTH ticks) lasts at full speed, the plant waits
     at most RECORDER_LAG_TICKS ahead of it, and once it goes on the bag has every tick."""
-    import os
-    import signal
-    import subprocess
-
     from flapping_sil.nodes.logger_node import TOPICS
 
     path = short_scenario(tmp_path, duration=8.0)
     n = 8 * 512
     log, paused = io.StringIO(), []
-
-    def pause() -> None:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            out = subprocess.run(["pgrep", "-f", f"flapping_sil.nodes.logger_node.*{path}"],
-                                 capture_output=True, text=True).stdout.split()
-            if out and "graph discovered" in log.getvalue():
-                time.sleep(0.5)
-                os.kill(int(out[0]), signal.SIGSTOP)
-                paused.append(time.monotonic())
-                time.sleep(4.0)
-                os.kill(int(out[0]), signal.SIGCONT)
-                return
-            time.sleep(0.05)
-
-    pauser = threading.Thread(target=pause)
-    pauser.start()
+    pauser = _pause_soon("flapping_sil.nodes.logger_node", path, log, 0.5, 4.0, paused)
     code = run_graph(path, 0, bag=tmp_path / "bag", log=log)
     pauser.join()
     assert code == 0 and paused, log.getvalue()[-2000:]
@@ -602,37 +607,18 @@ def test_a_realtime_run_that_breaks_its_timing_contract_says_so(tmp_path):
     """The autopilot stopped (SIGSTOP) for 0.3 s: the plant flies on, on its own schedule,
     with the last command, counts every tick that flew a late command, and ends with exit 5
     and an ERROR on /diagnostics naming the count; run reports the plant's code."""
-    import os
-    import signal
-    import subprocess
-
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
     path = short_scenario(tmp_path, duration=6.0)
     log, paused, reports = io.StringIO(), [], []
-
-    def pause() -> None:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            out = subprocess.run(["pgrep", "-f", f"flapping_sil.nodes.autopilot_node.*{path}"],
-                                 capture_output=True, text=True).stdout.split()
-            if out and "graph discovered" in log.getvalue():
-                time.sleep(2.5)                 # mid-flight (the schedule starts with the first command)
-                os.kill(int(out[0]), signal.SIGSTOP)
-                time.sleep(0.3)
-                os.kill(int(out[0]), signal.SIGCONT)
-                paused.append(True)
-                return
-            time.sleep(0.05)
-
     rclpy.init()
     node = rclpy.create_node("timing_monitor")
     node.create_subscription(DiagnosticArray, topics.TOPIC_DIAGNOSTICS, reports.append, common.DIAGNOSTICS_QOS)
     executor = rclpy.executors.SingleThreadedExecutor()
     executor.add_node(node)
     threading.Thread(target=executor.spin, daemon=True).start()
-    pauser = threading.Thread(target=pause)
-    pauser.start()
+    # mid-flight (the schedule starts with the first command)
+    pauser = _pause_soon("flapping_sil.nodes.autopilot_node", path, log, 2.5, 0.3, paused)
     try:
         code = run_graph(path, 0, mode="realtime", log=log, node_params={"plant": ["watchdog_timeout_s:=5.0"]})
         pauser.join()
