@@ -637,6 +637,38 @@ def test_a_realtime_run_that_breaks_its_timing_contract_says_so(tmp_path):
     assert int(values["most_ticks_late"]) >= 0.3 * 512 * 0.9
 
 
+def test_a_realtime_recording_ends_with_the_flight_though_ticks_were_skipped(tmp_path):
+    """Behind in real time the autopilot sends only the newest tick's command, so the bag's
+    command topic lacks ticks; the logger still ends by itself once the flight's publishers
+    have left, not when run's grace period runs out."""
+    import yaml
+
+    path = short_scenario(tmp_path, duration=6.0)
+    log, paused, completed = io.StringIO(), [], []
+    pauser = _pause_soon("flapping_sil.nodes.autopilot_node", path, log, 2.5, 0.3, paused)
+
+    def watch() -> None:
+        deadline = time.monotonic() + 180
+        while not completed and time.monotonic() < deadline:
+            if "run complete" in log.getvalue():
+                completed.append(time.monotonic())
+            time.sleep(0.02)
+
+    watcher = threading.Thread(target=watch)
+    watcher.start()
+    code = run_graph(path, 0, mode="realtime", bag=tmp_path / "bag", log=log, grace_s=30.0,
+                     node_params={"plant": ["timing_violations_allowed:=1000000", "watchdog_timeout_s:=5.0"]})
+    ended = time.monotonic()
+    pauser.join()
+    watcher.join()
+    assert code == 0 and paused and completed, log.getvalue()[-2000:]
+    meta = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    # (tick 0 more than once if the controller took more than a second to answer it)
+    assert counts[topics.TOPIC_IMU] >= 6 * 512 and counts[topics.TOPIC_COMMAND] < 6 * 512, counts
+    assert ended - completed[0] < 10.0, log.getvalue()[-2000:]     # far inside the 30 s grace
+
+
 def test_plant_names_the_node_it_still_waits_for(tmp_path):
     log = io.StringIO()
     code = run_graph(short_scenario(tmp_path, duration=0.5), 0, log=log, grace_s=2.0, node_params={

@@ -52,6 +52,7 @@ class AutopilotNode(Node):
         self.mocap_lost = 0                          # mocap samples announced but never received (real time)
         self.unsent = 0                              # ticks computed but not sent: a newer one waited (real time)
         self.last_answer: list = []                  # (publisher, message) of the last tick answered
+        self.batched = False                         # steps once per wake-up (after_take), not per message
         self.finished = False
         self.exit_code = 0
         self._declare_tunables()
@@ -103,7 +104,7 @@ class AutopilotNode(Node):
         k = common.tick_of_stamp(msg.header.stamp, self.plan.dt)
         if k >= self.k:
             self.imu[k] = convert.imu_vector(msg)
-            self.try_step()
+            self.inputs_arrived()
         elif k == self.k - 1 and self.last_answer:
             for pub, out in self.last_answer:        # the plant sent its tick again: so do we
                 pub.publish(out)
@@ -115,26 +116,41 @@ class AutopilotNode(Node):
             y[out.OUT_PITCH] = self.truth_pitch(msg.pose.pose.orientation)
             y[out.OUT_RATE_Q] = msg.twist.twist.angular.y
             self.truth[k] = y
-            self.try_step()
+            self.inputs_arrived()
 
     def on_setpoint(self, msg: PilotSetpoint) -> None:
         if msg.tick >= self.k:
             self.setpoints[msg.tick] = {"pitch_sp": msg.pitch, "dihedral_sp": msg.dihedral,
                                         "freq_sp": msg.frequency, "mode": float(msg.mode)}
-            self.try_step()
+            self.inputs_arrived()
 
     def on_mocap(self, msg: Odometry) -> None:
         pitch = self.mocap_pitch(msg.pose.pose.orientation)
         measurement = np.zeros(10)
         measurement[4] = pitch
         self.mocap_samples.append(MocapSample(-1, common.seconds(msg.header.stamp), 0.0, measurement))
-        self.try_step()
+        self.inputs_arrived()
 
     def on_mocap_tick(self, msg: UInt64MultiArray) -> None:
         tick, total = int(msg.data[0]), int(msg.data[1])
         if tick >= self.k:
             self.mocap_totals[tick] = total
+            self.inputs_arrived()
+
+    def inputs_arrived(self) -> None:
+        """Step now, or, spun by nodes/spin.py, once everything queued is taken (after_take):
+        behind in real time, every input of the backlog is in before the ticks are computed,
+        so only the newest command goes out."""
+        if not self.batched:
             self.try_step()
+
+    def after_take(self) -> None:
+        """nodes/spin.py, after each wake-up's messages: the ticks they completed."""
+        self.batched = True
+        self.try_step()
+
+    def before_step(self, k: int) -> None:
+        """Hook for a controller that adapts per tick (scheduled_pd's gain schedule)."""
 
     # -- the tick -------------------------------------------------------------------
     def try_step(self) -> None:
@@ -147,6 +163,7 @@ class AutopilotNode(Node):
             if not self.ready(self.k) and not self.skip_to_ready():
                 break
             k = self.k
+            self.before_step(k)
             new = self.mocap_totals.pop(k) - self.mocap_consumed
             arrived, self.mocap_samples = self.mocap_samples[:new], self.mocap_samples[new:]
             self.mocap_consumed += new

@@ -15,7 +15,8 @@ receive time and publish time the source time. Reliable readers keep every sampl
 
 When it stops: flying a scenario (``scenario`` set, as in the graph), once every recorded
 per-tick topic has the scenario's last tick and the publishers have left (or gone quiet
-for ``drain_timeout_s``); standalone (no scenario), when stopped. SIGINT/SIGTERM first
+for ``drain_timeout_s``), or short of it once they have all left (in real time a late node
+skips ticks); standalone (no scenario), when stopped. SIGINT/SIGTERM first
 write what has already arrived (until nothing more comes, at most ``drain_timeout_s``); a
 second signal stops at once. Either way the bag is closed valid. A bag that cannot be written (impossible path, disk full,
 file too large) is reported as an ERROR on /diagnostics and in the log, naming the path
@@ -421,8 +422,9 @@ class LoggerNode(Node):
     def check_done(self) -> None:
         """Done when asked to stop (a signal) and what had arrived is written: a whole period
         with nothing new, or drain_timeout_s. Flying a scenario, also after the last tick once
-        the publishers have left (they flush before leaving) or nothing came for drain_timeout_s;
-        the shared topics do not count there (another robot's plant keeps publishing /tf)."""
+        the publishers have left (they flush before leaving) or nothing came for drain_timeout_s,
+        or, short of the last tick (real time skips ticks), once they have all left; the
+        shared topics do not count there (another robot's plant keeps publishing /tf)."""
         if self.finished:
             return
         # after a stop signal everything still arriving counts; flying, only our own run's topics
@@ -434,9 +436,11 @@ class LoggerNode(Node):
         if stopping:
             if quiet or now - self._stop_requested > self.drain_timeout:
                 self.finished = True
-        elif self._complete and quiet:
+        elif quiet and (self._complete or (self.plan is not None and seen)):
+            # (not complete, but its publishers have left: a real-time run, whose late
+            # nodes skip ticks, so a per-tick topic may not have every tick)
             gone = not any(self.remote_publishers(t) for t in self._subs if not self._shared(t))
-            if gone or now - self._last_message > self.drain_timeout:
+            if gone or (self._complete and now - self._last_message > self.drain_timeout):
                 self.finished = True
 
     def _on_stop_signal(self, signum: int, frame: Any) -> None:

@@ -62,10 +62,9 @@ class ScheduledPDNode(AutopilotNode):
         self.speed[k] = (v.x ** 2 + v.z ** 2) ** 0.5
         self.on_truth(msg)
 
-    def try_step(self) -> None:
-        if self.k in self.speed:
-            self.side.p[ap.AP_P_PD + PD_P_KD] = self.schedule(self.speed.pop(self.k))
-        super().try_step()
+    def before_step(self, k: int) -> None:
+        if k in self.speed:
+            self.side.p[ap.AP_P_PD + PD_P_KD] = self.schedule(self.speed.pop(k))
 
 
 def main() -> None:

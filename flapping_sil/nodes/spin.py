@@ -15,7 +15,9 @@ and start-up timers work as before, with up to that much extra latency. A node w
 schedule of its own (the real-time plant) has ``due_in()`` (seconds to its next
 scheduled work, None: none) and ``on_due()``: the wait ends when that work is due, which
 is then done before anything else, so it runs on time to within the wait's wake-up
-latency, without an rclpy timer's overhead. Replay keeps the plain executor loop.
+latency, without an rclpy timer's overhead. A node with ``after_take()`` gets it after
+each wake-up's messages are all taken (the autopilot computes its ticks there, so a
+backlog is all in before it is worked through). Replay keeps the plain executor loop.
 """
 
 from __future__ import annotations
@@ -40,12 +42,15 @@ def spin_until_finished(node: Node, executor: Executor, turn_period_s: float = T
     wait_set = None
     next_turn = 0.0
     scheduled = hasattr(node, "due_in")
+    after_take = getattr(node, "after_take", None)
     with ExitStack() as entered:
         entered.enter_context(context.handle)
         while rclpy.ok(context=context) and not getattr(node, "finished", False):
             now = time.monotonic()
             if now >= next_turn:
-                executor.spin_once(timeout_sec=0)
+                executor.spin_once(timeout_sec=0)      # (its callbacks may take messages too)
+                if after_take is not None:
+                    after_take()
                 next_turn = time.monotonic() + turn_period_s
                 current = list(node.subscriptions)      # callbacks may subscribe (the logger's discovery)
                 if current != subs:
@@ -80,6 +85,8 @@ def spin_until_finished(node: Node, executor: Executor, turn_period_s: float = T
                     _take_all(sub, handle, context)
                     if getattr(node, "finished", False):
                         return
+            if after_take is not None:
+                after_take()
 
 
 def _take_all(sub: Subscription, handle, context) -> None:
