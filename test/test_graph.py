@@ -38,13 +38,22 @@ def short_scenario(tmp_path: Path, name: str = "step_30_nominal.yaml", duration:
 
 
 class Recorder:
-    """Collects ground truth and commands of a graph run in this process."""
+    """Collects ground truth and commands of a graph run in this process. A recorder of the
+    lockstep streams, so it reports its progress as the logger does (recorder/progress):
+    the plant then never runs further ahead of it than the writers' history holds."""
 
     def __init__(self) -> None:
+        from std_msgs.msg import UInt64
+
+        from flapping_sil.nodes.step_gate import PROGRESS_QOS
+
         rclpy.init()
         self.node = rclpy.create_node("graph_test_recorder")
         self.truth: dict[int, tuple[float, float, float]] = {}
         self.commands: dict[int, float] = {}
+        self.latest = {"truth": -1, "cmd": -1}
+        self.progress_msg = UInt64
+        self.progress = self.node.create_publisher(UInt64, topics.TOPIC_RECORDER_PROGRESS.lstrip("/"), PROGRESS_QOS)
         self.node.create_subscription(Odometry, topics.TOPIC_GROUND_TRUTH, self.on_truth, common.LOCKSTEP_QOS)
         self.node.create_subscription(ActuatorCommand, topics.TOPIC_COMMAND, self.on_cmd, common.LOCKSTEP_QOS)
         self.stop = threading.Event()
@@ -59,11 +68,20 @@ class Recorder:
 
     def on_truth(self, msg: Odometry) -> None:
         q = msg.pose.pose.orientation
-        self.truth[common.tick_of_stamp(msg.header.stamp, 1 / 512)] = (
-            quaternion_to_pitch(q.w, q.x, q.y, q.z), msg.twist.twist.linear.x, msg.pose.pose.position.z)
+        k = common.tick_of_stamp(msg.header.stamp, 1 / 512)
+        self.truth[k] = (quaternion_to_pitch(q.w, q.x, q.y, q.z), msg.twist.twist.linear.x, msg.pose.pose.position.z)
+        self.advance("truth", k)
 
     def on_cmd(self, msg: ActuatorCommand) -> None:
         self.commands[msg.tick] = msg.dihedral
+        self.advance("cmd", msg.tick)
+
+    def advance(self, what: str, k: int) -> None:
+        self.latest[what] = max(self.latest[what], k)
+        if k % 16 == 0 and min(self.latest.values()) >= 0:
+            from flapping_sil.engine.sim_clock import tick_ns
+
+            self.progress.publish(self.progress_msg(data=tick_ns(min(self.latest.values()), 1 / 512)))
 
     def close(self) -> None:
         self.stop.set()

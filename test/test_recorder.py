@@ -34,6 +34,10 @@ from flapping_sil.nodes.logger_node import TOPICS, TopicSelection, qos_record, r
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = ROOT / "config" / "scenarios" / "step_30_nominal.yaml"
 EXTRA_N = 50
+#: A stream of thousands of messages to the standalone recorder, which nothing holds back:
+#: deep enough to keep them all however slowly it reads (the lockstep history is 512 deep,
+#: the plant waiting for the graph's recorder).
+DEEP_QOS = QoSProfile(depth=8192, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def rosbags_read(bag: Path) -> dict[str, list]:
@@ -250,7 +254,7 @@ def test_signal_stops_the_recorder_with_a_valid_bag(tmp_path, sig):
                             stderr=subprocess.PIPE, text=True)
     side = Side("signal_test_publisher")
     try:
-        pub = side.node.create_publisher(ActuatorCommand, "/test/ticks", common.LOCKSTEP_QOS)
+        pub = side.node.create_publisher(ActuatorCommand, "/test/ticks", DEEP_QOS)
         side.wait_matched(pub)
         k = 0
         signalled_at = None
@@ -293,7 +297,7 @@ def test_record_splits_and_compresses_as_asked(tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     side = Side("split_test_publisher")
     try:
-        pub = side.node.create_publisher(ActuatorCommand, "/test/split", common.LOCKSTEP_QOS)
+        pub = side.node.create_publisher(ActuatorCommand, "/test/split", DEEP_QOS)
         side.wait_matched(pub)
         for k in range(3000):
             pub.publish(ActuatorCommand(tick=k))

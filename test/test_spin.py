@@ -15,10 +15,13 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from std_msgs.msg import UInt64  # noqa: E402
 
-from flapping_sil.nodes.common import LOCKSTEP_QOS  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
 from flapping_sil.nodes.spin import spin_until_finished  # noqa: E402
 
 N = 2000
+#: Reliable and deep enough to hold every message of the test, however slowly it is spun
+#: (the lockstep history is shallower: the recorder's back-pressure keeps it enough there).
+LOCKSTEP_QOS = QoSProfile(depth=4 * N, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class Listener(rclpy.node.Node):
@@ -91,3 +94,58 @@ def test_spin_delivers_everything_in_order_and_still_serves_timers_and_parameter
     assert listener.first == list(range(N)) and listener.second == list(range(N))
     assert listener.get_parameter("gain").value == 2.5
     assert listener.timer_calls >= 2
+
+
+class Scheduled(rclpy.node.Node):
+    """A node with a schedule (due_in/on_due) and a batch hook (after_take), as the real-time plant and the autopilot."""
+
+    def __init__(self, context) -> None:
+        super().__init__("spin_test_scheduled", context=context)
+        self.got: list[int] = []
+        self.seen_when_due: list[int] = []
+        self.batches: list[int] = []
+        self.due_at = time.monotonic() + 3600.0
+        self.finished = False
+        self.create_subscription(UInt64, "/spin_test/late", lambda m: self.got.append(m.data), LOCKSTEP_QOS)
+
+    def due_in(self) -> float | None:
+        return self.due_at - time.monotonic()
+
+    def on_due(self) -> None:
+        self.seen_when_due.append(len(self.got))
+        self.finished = True
+
+    def after_take(self) -> None:
+        self.batches.append(len(self.got))
+
+
+def test_scheduled_work_comes_after_what_has_arrived_and_on_time():
+    """A late node (its work long due when it wakes) first takes what has come, so the
+    real-time plant judges each command by its arrival, not by its own lateness; the work
+    runs once it is due, not a turn later; after_take comes once a wake-up's messages are in."""
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    try:
+        node = Scheduled(context)
+        pub = node.create_publisher(UInt64, "/spin_test/late", LOCKSTEP_QOS)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        deadline = time.monotonic() + 10
+        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        for k in range(5):
+            pub.publish(UInt64(data=k))
+        time.sleep(0.2)                       # arrived; the work became due meanwhile
+        node.due_at = time.monotonic() - 1.0
+        spin_until_finished(node, executor)
+        assert node.seen_when_due == [5]
+        assert node.batches and node.batches[-1] == 5    # (the executor's first turn may take one)
+
+        node.finished, node.seen_when_due = False, []
+        node.due_at = time.monotonic() + 0.05
+        start = time.monotonic()
+        spin_until_finished(node, executor, turn_period_s=5.0)   # no executor turn to rely on
+        assert node.seen_when_due and time.monotonic() - start < 1.0
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)

@@ -13,9 +13,9 @@ topics). Everything else — timers, parameter services, QoS events — still go
 the executor, given a turn every ``turn_period_s``, so ``ros2 param set``, the watchdog
 and start-up timers work as before, with up to that much extra latency. A node with a
 schedule of its own (the real-time plant) has ``due_in()`` (seconds to its next
-scheduled work, None: none) and ``on_due()``: the wait ends when that work is due, which
-is then done before anything else, so it runs on time to within the wait's wake-up
-latency, without an rclpy timer's overhead. A node with ``after_take()`` gets it after
+scheduled work, None: none) and ``on_due()``: the wait ends when that work is due, and
+it is done once what has arrived is taken (a late plant still knows which commands came
+in time), on time to within the wait's wake-up latency, without an rclpy timer's overhead. A node with ``after_take()`` gets it after
 each wake-up's messages are all taken (the autopilot computes its ticks there, so a
 backlog is all in before it is worked through). Replay keeps the plain executor loop.
 """
@@ -68,25 +68,25 @@ def spin_until_finished(node: Node, executor: Executor, turn_period_s: float = T
             wait_s = next_turn - now
             if scheduled:
                 due = node.due_in()
-                if due is not None and due <= 0:
-                    node.on_due()
-                    continue
                 if due is not None:
-                    wait_s = min(wait_s, due)
+                    wait_s = max(0.0, min(wait_s, due))
             wait_set.clear_entities()
             for handle in sub_handles:
                 wait_set.add_subscription(handle)
-            wait_set.wait(max(0, int(wait_s * 1e9)))
+            wait_set.wait(int(wait_s * 1e9))
             ready = wait_set.get_ready_entities("subscription")
-            if not ready:
-                continue
+            # what has come is taken before scheduled work, which judges it by its arrival
             for sub, handle in zip(subs, sub_handles):
                 if handle.pointer in ready:
                     _take_all(sub, handle, context)
                     if getattr(node, "finished", False):
                         return
-            if after_take is not None:
+            if ready and after_take is not None:
                 after_take()
+            if scheduled:
+                due = node.due_in()
+                if due is not None and due <= 0:
+                    node.on_due()
 
 
 def _take_all(sub: Subscription, handle, context) -> None:
