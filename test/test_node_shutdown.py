@@ -192,3 +192,24 @@ def test_a_second_sigint_during_teardown_is_no_traceback() -> None:
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
     assert "Traceback" not in err, err
+
+
+def test_a_stop_signal_during_a_start_failure_report_ends_it_quietly():
+    """A node that cannot start reports it on /diagnostics, waiting up to a second for the
+    readers; the graph stopping on that very failure shuts the context down meanwhile (seen
+    in CI: a traceback from the graph query): the report ends without one."""
+    import threading
+
+    import rclpy
+
+    from flapping_sil.nodes import common
+
+    rclpy.init()
+    stopper = threading.Timer(0.3 * common.FAILURE_REPORT_WAIT_S, rclpy.shutdown)   # while it waits for discovery
+    stopper.start()
+    try:
+        common._report_start_failure("flapping-sil-mocap_node", "configuration error: a test")
+    finally:
+        stopper.join()
+        if rclpy.ok():
+            rclpy.shutdown()

@@ -389,6 +389,7 @@ def _report_start_failure(program: str, message: str) -> None:
     status already says it."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
 
     name = program.removeprefix("flapping-sil-").removesuffix("_node")
     try:
@@ -398,9 +399,12 @@ def _report_start_failure(program: str, message: str) -> None:
     try:
         pub = node.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, DIAGNOSTICS_QOS)
         start = time.monotonic()
-        # discovery first (half the wait), then until every reader known is matched
+        # discovery first (half the wait), then until every reader known is matched; a stop
+        # signal (the graph stopping on this very failure) ends the wait and the report
         while time.monotonic() - start < FAILURE_REPORT_WAIT_S and (
                 time.monotonic() - start < FAILURE_REPORT_WAIT_S / 2 or not matched_everyone(node, pub)):
+            if not rclpy.ok():
+                return
             time.sleep(0.02)
         array = DiagnosticArray(status=[DiagnosticStatus(level=DiagnosticStatus.ERROR,
                                                          name=f"{node.get_namespace().rstrip('/')}/{name}",
@@ -408,5 +412,8 @@ def _report_start_failure(program: str, message: str) -> None:
         array.header.stamp = node.get_clock().now().to_msg()
         pub.publish(array)
         flush(pub, timeout_s=FAILURE_REPORT_WAIT_S)
+    except _impl.RCLError:
+        if rclpy.ok():
+            raise                        # not a stop mid-report: a real middleware failure
     finally:
         node.destroy_node()
