@@ -95,20 +95,24 @@ def round_trips_per_second(n: int) -> tuple[float, float]:
         echo.wait(timeout=10)
 
 
+def nominal_scenario(folder: Path, duration_s: float = 5.0, command_delay_ticks: int = 0) -> Path:
+    """The nominal step scenario, ``duration_s`` long with that computation delay, written to ``folder``."""
+    nominal = config_dir() / "scenarios" / "step_30_nominal.yaml"
+    text = (nominal.read_text().replace("duration_s: 5.0", f"duration_s: {duration_s}")
+            .replace("  substeps: 1\n", f"  substeps: 1\n  command_delay_ticks: {command_delay_ticks}\n"))
+    for params in ("nimble", "autopilot"):
+        text = text.replace(f"params: {params}/", f"params: {nominal.parent.parent / params}/")
+    scenario = folder / nominal.name
+    scenario.write_text(text)
+    return scenario
+
+
 def graph_flight(duration_s: float = 5.0, command_delay_ticks: int = 0) -> tuple[float, float, int]:
     """(real-time factor, CPU seconds of all node processes, ticks) of one recorded flight
     of the nominal scenario, ``duration_s`` long, with that computation delay."""
     log = io.StringIO()
-    nominal = config_dir() / "scenarios" / "step_30_nominal.yaml"
     with tempfile.TemporaryDirectory() as tmp:
-        scenario = nominal
-        if duration_s != 5.0 or command_delay_ticks:
-            scenario = Path(tmp) / nominal.name
-            text = (nominal.read_text().replace("duration_s: 5.0", f"duration_s: {duration_s}")
-                    .replace("  substeps: 1\n", f"  substeps: 1\n  command_delay_ticks: {command_delay_ticks}\n"))
-            for folder in ("nimble", "autopilot"):
-                text = text.replace(f"params: {folder}/", f"params: {nominal.parent.parent / folder}/")
-            scenario.write_text(text)
+        scenario = nominal_scenario(Path(tmp), duration_s, command_delay_ticks)
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         code = run_graph(scenario, 0, bag=Path(tmp) / "bag", log=log)
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -120,29 +124,18 @@ def graph_flight(duration_s: float = 5.0, command_delay_ticks: int = 0) -> tuple
     return float(match.group(2)), cpu, int(match.group(1))
 
 
-def realtime_flight(duration_s: float = 5.0) -> dict:
+def realtime_flight(lockstep_theta, duration_s: float = 5.0) -> dict:
     """One recorded real-time flight of the nominal step: its timing report and the largest
     |theta - theta_lockstep| over the ticks."""
     import math
 
-    import numpy as np
-
     from flapping_sil.bags.reader import iter_decoded, stamp_ns
-    from flapping_sil.engine.batch import simulate
-    from flapping_sil.engine.scenario import build_runs, load_scenario
     from flapping_sil.frames import quaternion_to_pitch
 
-    nominal = config_dir() / "scenarios" / "step_30_nominal.yaml"
     log = io.StringIO()
     with tempfile.TemporaryDirectory() as tmp:
-        scenario = Path(tmp) / nominal.name
-        text = nominal.read_text().replace("duration_s: 5.0", f"duration_s: {duration_s}")
-        for folder in ("nimble", "autopilot"):
-            text = text.replace(f"params: {folder}/", f"params: {nominal.parent.parent / folder}/")
-        scenario.write_text(text)
+        scenario = nominal_scenario(Path(tmp), duration_s)
         code = run_graph(scenario, 0, bag=Path(tmp) / "bag", log=log, mode="realtime")
-        loaded = load_scenario(scenario)
-        batch = simulate(build_runs(loaded)[:1], loaded.n_ticks, loaded.settings(), progress=False)["theta"][0]
         theta = {}
         for raw, msg in iter_decoded(Path(tmp) / "bag", ["/ground_truth"]):
             q = msg.pose.pose.orientation
@@ -153,7 +146,7 @@ def realtime_flight(duration_s: float = 5.0) -> dict:
     if timing is None:
         raise SystemExit(f"real-time run reported no timing (exit {code}):\n{out[-3000:]}")
     ticks = sorted(theta)
-    worst = max(abs(theta[k] - batch[k]) for k in ticks) if ticks else math.nan
+    worst = max(abs(theta[k] - lockstep_theta[k]) for k in ticks) if ticks else math.nan
     return {"code": code, "late_command_ticks": int(timing.group(1)), "steps": int(timing.group(2)),
             "most_ticks_late": int(timing.group(3) or 0), "late_steps": int(timing.group(4)),
             "histogram": timing.group(5), "latency_max_ms": float(timing.group(6)),
@@ -163,10 +156,16 @@ def realtime_flight(duration_s: float = 5.0) -> dict:
 HOG = "while True: pass"
 
 
-def realtime_flights(n: int, hogs: int) -> list[dict]:
+def realtime_flights(n: int, hogs: int, duration_s: float = 5.0) -> list[dict]:
+    from flapping_sil.engine.batch import simulate
+    from flapping_sil.engine.scenario import build_runs, load_scenario
+
+    with tempfile.TemporaryDirectory() as tmp:          # the lockstep flight, once for all
+        loaded = load_scenario(nominal_scenario(Path(tmp), duration_s))
+    lockstep = simulate(build_runs(loaded)[:1], loaded.n_ticks, loaded.settings(), progress=False)["theta"][0]
     busy = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(hogs)]
     try:
-        return [realtime_flight() for _ in range(n)]
+        return [realtime_flight(lockstep, duration_s) for _ in range(n)]
     finally:
         for proc in busy:
             proc.kill()

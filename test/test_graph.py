@@ -175,35 +175,9 @@ def test_pipelined_graph_with_the_computation_delay_matches_the_batch_engine(tmp
     assert np.max(np.abs(commands[:-1] - delayed["cmd_dihedral_cmd"][0][1:])) < 1e-9
 
 
-def _kill_soon(module: str, path: Path, log: io.StringIO, killed: list) -> threading.Thread:
-    """SIGKILL the process running ``module`` on ``path`` 2 s into the flight; the kill's
-    time goes into ``killed``."""
-    def kill() -> None:
-        import os
-        import signal
-        import subprocess
-
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            out = subprocess.run(["pgrep", "-f", f"{module}.*{path}"], capture_output=True, text=True).stdout.split()
-            if out and "graph discovered" in log.getvalue():
-                time.sleep(2.0)
-                os.kill(int(out[0]), signal.SIGKILL)
-                killed.append(time.monotonic())
-                return
-            time.sleep(0.2)
-
-    thread = threading.Thread(target=kill)
-    thread.start()
-    return thread
-
-
-def _pause_soon(module: str, path: Path, log: io.StringIO, after_s: float, for_s: float, paused: list) -> threading.Thread:
-    """SIGSTOP the process running ``module`` on ``path`` ``after_s`` into the flight, and
-    SIGCONT it ``for_s`` later; the pause's start goes into ``paused``."""
-    def pause() -> None:
-        import os
-        import signal
+def _when_flying(module: str, path: Path, log: io.StringIO, after_s: float, act) -> threading.Thread:
+    """``act(pid)`` on the process running ``module`` on ``path``, ``after_s`` into the flight."""
+    def wait() -> None:
         import subprocess
 
         deadline = time.monotonic() + 120
@@ -211,16 +185,41 @@ def _pause_soon(module: str, path: Path, log: io.StringIO, after_s: float, for_s
             out = subprocess.run(["pgrep", "-f", f"{module}.*{path}"], capture_output=True, text=True).stdout.split()
             if out and "graph discovered" in log.getvalue():
                 time.sleep(after_s)
-                os.kill(int(out[0]), signal.SIGSTOP)
-                paused.append(time.monotonic())
-                time.sleep(for_s)
-                os.kill(int(out[0]), signal.SIGCONT)
+                act(int(out[0]))
                 return
             time.sleep(0.05)
 
-    thread = threading.Thread(target=pause)
+    thread = threading.Thread(target=wait)
     thread.start()
     return thread
+
+
+def _kill_soon(module: str, path: Path, log: io.StringIO, killed: list) -> threading.Thread:
+    """SIGKILL the process running ``module`` on ``path`` 2 s into the flight; the kill's
+    time goes into ``killed``."""
+    import os
+    import signal
+
+    def kill(pid: int) -> None:
+        os.kill(pid, signal.SIGKILL)
+        killed.append(time.monotonic())
+
+    return _when_flying(module, path, log, 2.0, kill)
+
+
+def _pause_soon(module: str, path: Path, log: io.StringIO, after_s: float, for_s: float, paused: list) -> threading.Thread:
+    """SIGSTOP the process running ``module`` on ``path`` ``after_s`` into the flight, and
+    SIGCONT it ``for_s`` later; the pause's start goes into ``paused``."""
+    import os
+    import signal
+
+    def pause(pid: int) -> None:
+        os.kill(pid, signal.SIGSTOP)
+        paused.append(time.monotonic())
+        time.sleep(for_s)
+        os.kill(pid, signal.SIGCONT)
+
+    return _when_flying(module, path, log, after_s, pause)
 
 
 def test_killed_controller_stops_the_graph_within_a_second(tmp_path):

@@ -62,6 +62,7 @@ class RecorderProgress:
         self.kinds = dict(topics)
         self.dt = dt
         self.latest: dict[str, int] = {}
+        self.reported_ns = -1             # the last progress told (by the recorder that keeps this)
 
     def update(self, topic: str, data: bytes) -> None:
         """Note the time of ``topic``'s newest message (a message of the past is ignored)."""

@@ -369,8 +369,11 @@ class LoggerNode(Node):
             del self.progress[topic], progress.kinds[topic]
             self.warn(f"{topic}: {exc}; the plant's back-pressure no longer counts it")
             return
-        if self.counts[topic] % sil_topics.RECORDER_PROGRESS_EVERY == 0 and progress.reached_ns is not None:
-            pub.publish(UInt64(data=progress.reached_ns))
+        if self.counts[topic] % sil_topics.RECORDER_PROGRESS_EVERY == 0:
+            reached = progress.reached_ns
+            if reached is not None and reached > progress.reported_ns:    # once per step, not once per topic
+                progress.reported_ns = reached
+                pub.publish(UInt64(data=reached))
 
     # -- recording ----------------------------------------------------------------------
     def _per_tick(self, topic: str) -> bool:
