@@ -33,7 +33,7 @@ from scipy.integrate import solve_ivp
 
 from flapping_sil.engine.batch import EngineSettings, simulate
 from flapping_sil.engine.scenario import build_runs, load_scenario
-from flapping_sil.models.integrators import rk4_step
+from flapping_sil.models.kernels import rk4_step
 from flapping_sil.models.nimble import hover_state
 from flapping_sil.sensors import imu as imu_mod
 from flapping_sil.sensors.rng import fill_standard_normals, seed_state

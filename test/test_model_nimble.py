@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from flapping_sil.config import ConfigError
-from flapping_sil.models.integrators import new_work, rk4_step
+from flapping_sil.models.integrators import new_work
+from flapping_sil.models.kernels import rk4_step
 from flapping_sil.models.nimble import (
     S_DIH, S_FL, S_FR, S_Q, S_THETA, S_U, S_W, S_X, S_Z, U_DIH, U_FL, U_FR, Y_THRUST,
     MassConfiguration, NimbleParams, NimblePlant, hover_frequency, hover_state,

@@ -40,7 +40,7 @@ from flapping_sil.engine.setpoints import MODE_OPEN_LOOP
 from flapping_sil.frames import continuous_pitch, transported_pitch
 from flapping_sil.models import plant as out
 from flapping_sil.models import kernels
-from flapping_sil.models.integrators import rk4_step
+from flapping_sil.models.kernels import rk4_step
 from flapping_sil.models.plant import Plant
 from flapping_sil.sensors import imu as imu_mod
 from flapping_sil.sensors import mocap as mocap_mod

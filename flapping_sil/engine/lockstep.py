@@ -28,7 +28,8 @@ from flapping_sil.engine.batch import ATTITUDE_SOURCES, EngineSettings, RunSpec,
 from flapping_sil.engine.setpoints import MODE_OPEN_LOOP
 from flapping_sil.frames import continuous_pitch, transported_pitch
 from flapping_sil.models import plant as out
-from flapping_sil.models.integrators import new_work, rk4_step
+from flapping_sil.models.integrators import new_work
+from flapping_sil.models.kernels import rk4_step
 from flapping_sil.sensors import imu as imu_mod
 from flapping_sil.sensors.mocap import MOCAP_OUT_PITCH, MOCAP_OUT_QW, MOCAP_OUT_QY, MocapSample, MocapStream
 

@@ -11,11 +11,17 @@ the sensors and the nodes can drive any robot without knowing its equations:
     the robot's mixer from the autopilot's generic pitch/thrust commands to its
     actuator command vector (the Paparazzi "motor mixing" stage).
 
-The compiled loops (integrator, batch engine) reach a robot's kernels through
+``step(x, cmd, p, period, n_sub, work, y_scratch)`` and ``flow(x, cmd, p, step, n_steps,
+work, y_scratch, record_every, states)`` (optional)
+    the robot's own compiled RK4 loops (one control period; a fixed-step flight at a
+    constant command), for robots outside the batch engine's dispatch.
+
+The batch engine's compiled loop reaches its robots' kernels through
 :mod:`flapping_sil.models.kernels`, which dispatches on the plant's ``kind`` (one of the
 ``PLANT_*`` ids below): plain module-level functions, so numba caches every compiled loop
-on disk instead of recompiling it in each process. A new robot adds its id here and its
-branch there.
+on disk instead of recompiling it in each process. A new robot adds its id here, and
+either its branch there (flown by the Paparazzi closed loop) or its own ``step``/``flow``
+loops (the wingbeat-resolved RoboBee).
 """
 
 from __future__ import annotations
@@ -41,8 +47,9 @@ RIGID_BODY_OUTPUT_NAMES = (
  OUT_FLAP_FREQ, OUT_FLAP_PHASE) = range(17)
 N_RIGID_BODY_OUTPUTS = len(RIGID_BODY_OUTPUT_NAMES)
 
-#: Robot ids for :mod:`flapping_sil.models.kernels`.
+#: Robot ids (:data:`flapping_sil.models.kernels.KINDS`: those the batch engine flies).
 PLANT_NIMBLE = 0
+PLANT_ROBOBEE = 1
 
 
 @dataclass(frozen=True)
@@ -63,6 +70,8 @@ class Plant:
     # (lo, hi) per input: the actuator range the kernels clip a command to (empty: unbounded),
     # so a node can count and report commands outside it
     input_bounds: tuple[tuple[float, float], ...] = ()
+    step: Callable[..., Any] | None = None
+    flow: Callable[..., Any] | None = None
 
     @property
     def n_state(self) -> int:

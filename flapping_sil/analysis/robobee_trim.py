@@ -1,0 +1,194 @@
+"""RoboBee set points: periodic orbits for a commanded flight (Clawson et al. 2020 §V).
+
+A set point (x*, u*) is a wingbeat-periodic orbit of the model at a constant input u*
+whose output matches the command y* (Eq. 3-4). For longitudinal flight (Eq. 47), speed V*
+at climb angle γ* with no turn and no sideslip, and for hover (Eq. 55, V* = 0), the
+wingbeat is symmetric (u_y = u_r = 0, left wing = right wing; a symmetric input keeps it
+so exactly, test_robobee_model) and the shooting problem is
+
+    unknowns  z = (φ, ψ, φ̇, ψ̇ of the wings, body pitch θ, u, w, q at t = 0; u_a, u_p)
+    residual  wings, θ, u, w, q periodic over one wingbeat T, and the displacement of G
+              over T equal to V* T (cos γ*, sin γ*) in the world x-z plane (Eq. 51, 56)
+
+ten equations in ten unknowns, solved by a damped Gauss-Newton method (scipy's
+least_squares) on the wingbeat map computed with the plant's own RK4 kernel — the
+paper uses Hermite-Simpson collocation (Eq. 57); any consistent discretisation of the
+same orbit converges to it as the step shrinks (docs/robobee.md, convergence study).
+A command whose orbit needs more than the joint's stroke limit (55°, §VI) is outside the
+flight envelope; the solver reports the largest stroke angle of every orbit it finds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+
+from flapping_sil.analysis.periodic import wingbeat_map
+from flapping_sil.analysis.wingbeat import flow
+from flapping_sil.models import robobee as rb
+from flapping_sil.models.plant import Plant
+
+__all__ = ["SetPoint", "TrimError", "longitudinal_set_point", "hover_set_point", "DEFAULT_STEPS_PER_PERIOD"]
+
+FloatArray = NDArray[np.float64]
+
+#: RK4 steps per wingbeat for set points and their maps (convergence study, docs/robobee.md).
+DEFAULT_STEPS_PER_PERIOD = 200
+
+_WING = (rb.S_PHI_R, rb.S_PSI_R, rb.S_DPHI_R, rb.S_DPSI_R)
+_WING_LEFT = (rb.S_PHI_L, rb.S_PSI_L, rb.S_DPHI_L, rb.S_DPSI_L)
+
+
+class TrimError(RuntimeError):
+    """No set point: the solver did not converge (the command may be outside the envelope)."""
+
+
+@dataclass(frozen=True)
+class SetPoint:
+    """A periodic orbit at a constant input (Eq. 4)."""
+
+    speed: float            # V* [m/s]
+    climb_deg: float        # γ* [deg]
+    state: FloatArray       # x*(0), drive phase 0
+    cmd: FloatArray         # u* = (u_a, u_p, u_y, u_r)
+    max_stroke_deg: float   # largest |φ| over the wingbeat, either wing
+    residual: float         # largest scaled periodicity residual at the solution
+    steps_per_period: int
+
+    def within_envelope(self, stroke_limit_deg: float) -> bool:
+        return self.max_stroke_deg <= stroke_limit_deg
+
+
+def _pitch_quaternion(theta: float) -> tuple[float, float, float, float]:
+    return math.cos(0.5 * theta), 0.0, math.sin(0.5 * theta), 0.0
+
+
+def _state(z: FloatArray) -> FloatArray:
+    x = np.zeros(rb.N_STATE)
+    for i, (r, l) in enumerate(zip(_WING, _WING_LEFT)):
+        x[r] = x[l] = z[i]
+    x[rb.S_QW:rb.S_QZ + 1] = _pitch_quaternion(z[4])
+    x[rb.S_U] = z[5]
+    x[rb.S_W] = z[6]
+    x[rb.S_Q] = z[7]
+    return x
+
+
+def _cmd(z: FloatArray) -> FloatArray:
+    return np.array([z[8], z[9], 0.0, 0.0])
+
+
+def _scales(model: rb.RoboBeeModel) -> FloatArray:
+    p = model.params
+    ww = 2.0 * math.pi * p.actuator_frequency_hz
+    wf = 2.0 * math.pi * p.flapping_frequency_hz
+    return np.array([0.5, 0.5, 0.5 * wf, 0.5 * wf, 0.1, 0.1, 0.1, 1.0, 0.5 * ww * ww, 0.05 * ww * ww])
+
+
+def _residual(z: FloatArray, plant: Plant, model: rb.RoboBeeModel, speed: float, climb: float,
+              steps: int) -> FloatArray:
+    x0 = _state(z)
+    T = model.period
+    xT = wingbeat_map(plant, x0, _cmd(z), T, steps)
+    scale = _scales(model)
+    theta_t = 2.0 * math.atan2(xT[rb.S_QY], xT[rb.S_QW])
+    res = [(xT[i] - x0[i]) / scale[k] for k, i in enumerate(_WING)]
+    res.append(math.remainder(theta_t - z[4], 2.0 * math.pi) / scale[4])
+    res += [(xT[rb.S_U] - z[5]) / scale[5], (xT[rb.S_W] - z[6]) / scale[6], (xT[rb.S_Q] - z[7]) / scale[7]]
+    # displacement over T against V* T (cos γ*, sin γ*), as a mean velocity
+    res.append((xT[rb.S_X] - x0[rb.S_X] - speed * T * math.cos(climb)) / (T * scale[5]))
+    res.append((xT[rb.S_Z] - x0[rb.S_Z] - speed * T * math.sin(climb)) / (T * scale[5]))
+    return np.array(res)
+
+
+def _clamped_wing_orbit(model: rb.RoboBeeModel, u_a: float, u_p: float, body: FloatArray,
+                        steps: int) -> FloatArray:
+    """Wing states at phase 0 after the wings have settled with the body held (a guess)."""
+    plant = rb.RoboBeePlant(model, clamped=True)
+    x = rb.initial_state(model, u_a, u_p)
+    x[rb.S_U] = body[0]
+    x[rb.S_W] = body[1]
+    T = model.period
+    x, _ = flow(plant, x, np.array([u_a, u_p, 0.0, 0.0]), 12 * T, T / steps)
+    return np.array([x[i] for i in _WING])
+
+
+def _mean_clamped_lift(model: rb.RoboBeeModel, u_a: float, steps: int) -> float:
+    plant = rb.RoboBeePlant(model, clamped=True)
+    T = model.period
+    x = rb.initial_state(model, u_a)
+    cmd = np.array([u_a, 0.0, 0.0, 0.0])
+    x, _ = flow(plant, x, cmd, 8 * T, T / steps)
+    _, states = flow(plant, x, cmd, T, T / steps, record_every=1)
+    y = np.empty(plant.n_output)
+    xdot = np.empty(plant.n_state)
+    lift = 0.0
+    for s in states[:-1]:
+        plant.evaluate(np.ascontiguousarray(s), cmd, plant.params, xdot, y)
+        lift += y[rb.Y_FORCE + 2]
+    return lift / (len(states) - 1)
+
+
+def _max_stroke_deg(plant: Plant, model: rb.RoboBeeModel, sp_state: FloatArray, cmd: FloatArray,
+                    steps: int) -> float:
+    T = model.period
+    _, states = flow(plant, sp_state, cmd, T, T / steps, record_every=1)
+    return math.degrees(float(np.max(np.abs(states[:, [rb.S_PHI_R, rb.S_PHI_L]]))))
+
+
+def longitudinal_set_point(model: rb.RoboBeeModel, speed: float, climb_deg: float = 0.0,
+                           guess: SetPoint | None = None,
+                           steps_per_period: int = DEFAULT_STEPS_PER_PERIOD,
+                           tolerance: float = 1e-10) -> SetPoint:
+    """The symmetric set point for V* = ``speed`` at γ* = ``climb_deg`` (Eq. 47, 51-52).
+
+    ``guess``: a nearby set point to continue from (a sweep over speed passes the last
+    one); without it the guess is built from the wings' clamped orbit at the input whose
+    clamped mean lift equals the weight. Raises TrimError if the solver does not converge.
+    """
+    if speed < 0.0 or not math.isfinite(speed):
+        raise ValueError(f"speed must be finite and >= 0, got {speed}")
+    climb = math.radians(climb_deg)
+    plant = rb.RoboBeePlant(model)
+    steps = steps_per_period
+    if guess is not None:
+        z0 = np.concatenate([[guess.state[i] for i in _WING],
+                             [2.0 * math.atan2(guess.state[rb.S_QY], guess.state[rb.S_QW]),
+                              guess.state[rb.S_U], guess.state[rb.S_W], guess.state[rb.S_Q]],
+                             guess.cmd[:2]])
+        # rotate the velocity guess toward the new command direction
+        if speed > 0.0:
+            theta = z0[4]
+            vx, vz = speed * math.cos(climb), speed * math.sin(climb)
+            z0[5] = math.cos(theta) * vx - math.sin(theta) * vz
+            z0[6] = math.sin(theta) * vx + math.cos(theta) * vz
+    else:
+        weight = model.params.mass * model.params.gravity
+        ww = 2.0 * math.pi * model.params.actuator_frequency_hz
+        wf = 2.0 * math.pi * model.params.flapping_frequency_hz
+        ref = 2.0 * math.radians(30.0) * abs(complex(ww * ww - wf * wf, 2.0 * model.params.actuator_damping * ww * wf))
+        u_a = ref * math.sqrt(weight / _mean_clamped_lift(model, ref, steps))   # lift ∝ amplitude²
+        wings = _clamped_wing_orbit(model, u_a, 0.0, np.zeros(2), steps)
+        vx, vz = speed * math.cos(climb), speed * math.sin(climb)
+        z0 = np.concatenate([wings, [0.0, vx, vz, 0.0, u_a, 0.0]])
+    scale = _scales(model)
+    sol = least_squares(_residual, z0, x_scale=scale, args=(plant, model, speed, climb, steps),
+                        method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=400)
+    worst = float(np.max(np.abs(sol.fun)))
+    if not np.all(np.isfinite(sol.x)) or worst > tolerance:
+        raise TrimError(f"no set point for V*={speed} m/s, γ*={climb_deg}°: residual {worst:.2e} "
+                        f"after {sol.nfev} evaluations ({sol.message})")
+    x_star = _state(sol.x)
+    cmd = _cmd(sol.x)
+    return SetPoint(speed=speed, climb_deg=climb_deg, state=x_star, cmd=cmd,
+                    max_stroke_deg=_max_stroke_deg(plant, model, x_star, cmd, steps),
+                    residual=worst, steps_per_period=steps)
+
+
+def hover_set_point(model: rb.RoboBeeModel, steps_per_period: int = DEFAULT_STEPS_PER_PERIOD) -> SetPoint:
+    """Hover (Eq. 55-56): x*(T) = x*(0) at rest."""
+    return longitudinal_set_point(model, 0.0, 0.0, steps_per_period=steps_per_period)
