@@ -83,3 +83,40 @@ def model_to_paper(u, w, q, theta):
     """(u, w, q, θ) in the paper's plot convention: forward speed and forward pitch
     positive, w positive down the fuselage (Kajak et al. 2019 Eq. 13 sign of w)."""
     return u, -np.asarray(w), q, theta
+
+
+def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a ⊗ b of (w, x, y, z) quaternions."""
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def rotation_exp(v: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of the rotation vector ``v``."""
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-300:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    half = 0.5 * angle
+    return np.concatenate([[math.cos(half)], math.sin(half) * np.asarray(v) / angle])
+
+
+def rotation_log(q: np.ndarray) -> np.ndarray:
+    """Rotation vector of the unit quaternion ``q`` (the shorter way round)."""
+    q = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    if q[0] < 0.0:
+        q = -q
+    s = float(np.linalg.norm(q[1:]))
+    if s < 1e-300:
+        return 2.0 * q[1:]
+    return 2.0 * math.atan2(s, q[0]) * q[1:] / s
+
+
+def relative_rotation(q: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Rotation vector, in the reference's body frame, from ``reference`` to ``q``:
+    log(reference⁻¹ ⊗ q)."""
+    conj = np.asarray(reference, dtype=float) * np.array([1.0, -1.0, -1.0, -1.0])
+    return rotation_log(quaternion_multiply(conj, q))

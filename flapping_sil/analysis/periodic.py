@@ -9,49 +9,20 @@ every other state stays as it is. So the map of a RoboBee has the paper's 20 sta
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from flapping_sil.analysis.wingbeat import flow
+from flapping_sil.frames import quaternion_multiply, relative_rotation, rotation_exp
 from flapping_sil.models.plant import Plant
 
-__all__ = ["Modes", "TangentSpace", "linearise_map", "modes", "rotation_log", "wingbeat_map"]
+__all__ = ["Modes", "TangentSpace", "linearise_map", "modes", "wingbeat_map"]
 
 FloatArray = NDArray[np.float64]
 QUATERNION = ("qw", "qx", "qy", "qz")
 PHASE = "drive_phase"
-
-
-def _quat_mul(a: FloatArray, b: FloatArray) -> FloatArray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-
-
-def rotation_exp(v: FloatArray) -> FloatArray:
-    """Unit quaternion of the rotation vector ``v``."""
-    angle = float(np.linalg.norm(v))
-    if angle < 1e-300:
-        return np.array([1.0, 0.0, 0.0, 0.0])
-    half = 0.5 * angle
-    return np.concatenate([[math.cos(half)], math.sin(half) * np.asarray(v) / angle])
-
-
-def rotation_log(q: FloatArray) -> FloatArray:
-    """Rotation vector of the unit quaternion ``q`` (the shorter way round)."""
-    q = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    if q[0] < 0.0:
-        q = -q
-    s = float(np.linalg.norm(q[1:]))
-    if s < 1e-300:
-        return 2.0 * q[1:]
-    return 2.0 * math.atan2(s, q[0]) * q[1:] / s
 
 
 @dataclass(frozen=True)
@@ -86,7 +57,7 @@ class TangentSpace:
             if name == PHASE or (name in QUATERNION and name != "qw"):
                 continue
             if name == "qw":
-                x[i:i + 4] = _quat_mul(ref[i:i + 4], rotation_exp(xi[k:k + 3]))
+                x[i:i + 4] = quaternion_multiply(ref[i:i + 4], rotation_exp(xi[k:k + 3]))
                 k += 3
             else:
                 x[i] = ref[i] + xi[k]
@@ -100,8 +71,7 @@ class TangentSpace:
             if name == PHASE or (name in QUATERNION and name != "qw"):
                 continue
             if name == "qw":
-                conj = ref[i:i + 4] * np.array([1.0, -1.0, -1.0, -1.0])
-                out += list(rotation_log(_quat_mul(conj, x[i:i + 4])))
+                out += list(relative_rotation(x[i:i + 4], ref[i:i + 4]))
             else:
                 out.append(x[i] - ref[i])
         return np.array(out)

@@ -17,9 +17,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flapping_sil.analysis.dmd import DMD, dmd, eigenplane_normal, snapshot_pairs
-from flapping_sil.analysis.periodic import Modes, TangentSpace, linearise_map, modes, rotation_log
+from flapping_sil.analysis.periodic import Modes, TangentSpace, linearise_map, modes
 from flapping_sil.analysis.robobee_trim import SetPoint
 from flapping_sil.analysis.wingbeat import flow
+from flapping_sil.frames import relative_rotation
 from flapping_sil.models import robobee as rb
 
 __all__ = ["BODY_STATES", "DominantMode", "LATERAL_PLANE", "LONGITUDINAL_PLANE", "dominant_modes",
@@ -108,15 +109,9 @@ def dominant_modes(set_point: SetPoint, model: rb.RoboBeeModel) -> dict[str, Dom
 def stroboscopic_body_states(states: FloatArray, reference: FloatArray) -> FloatArray:
     """BODY_STATES of states sampled once per wingbeat, the attitude as the body rotation
     vector from the set point's attitude ``reference`` (qw..qz)."""
-    conj = reference * np.array([1.0, -1.0, -1.0, -1.0])
     out = np.empty((len(states), len(BODY_STATES)))
     for i, x in enumerate(states):
-        q = x[rb.S_QW:rb.S_QZ + 1]
-        w1, x1, y1, z1 = conj
-        w2, x2, y2, z2 = q
-        rel = np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-        rot = rotation_log(rel)
+        rot = relative_rotation(x[rb.S_QW:rb.S_QZ + 1], reference)
         out[i] = (rot[0], rot[1], x[rb.S_U], x[rb.S_V], x[rb.S_W], x[rb.S_P], x[rb.S_Q], x[rb.S_R])
     return out
 

@@ -5,6 +5,9 @@ Blocks, each a parameter record + state array + ``@njit`` kernel (docs/autopilot
 :mod:`.command_filter` (Butterworth command low-pass, float or Paparazzi integer variant),
 :mod:`.estimator` (complementary-filter pitch estimate) and :mod:`.paparazzi`, the
 composed 512 Hz loop with its YAML loader.
+
+The RoboBee's wingbeat regulator (:mod:`.robobee_regulator`) is imported on its own:
+``from flapping_sil.autopilot.robobee_regulator import WingbeatRegulator``.
 """
 
 from flapping_sil.autopilot.command_filter import CommandFilterParams, filter_step
