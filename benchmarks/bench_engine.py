@@ -12,9 +12,14 @@ and, as the floor of (3) on this machine, what two of its parts alone cost at th
 the plant's RK4 steps (no sensors, no autopilot, no recording) and drawing the IMU's
 standard normals. Also the peak memory of (3) (numpy buffers, traced).
 
+Then the RoboBee (wingbeat-resolved, 120 Hz, 200 RK4 steps per wingbeat): the plant's
+cost per wingbeat and per model evaluation, and its closed loop with the wingbeat regulator
+(one run; the regulator's numpy step once per wingbeat), as sim-s per wall-s against real
+time. The RoboBee has no vectorised batch loop yet: a batch of runs costs runs × one run.
+
 Prints medians and the ratios, then one JSON line per headline figure. Compile time
 (numba, first call) is measured separately and excluded from the rates.
-Usage: python benchmarks/bench_engine.py [--runs 1000] [--repeat 3]
+Usage: python benchmarks/bench_engine.py [--runs 1000] [--repeat 3] [--robobee-only]
 """
 
 from __future__ import annotations
@@ -124,11 +129,55 @@ def timed(fn, repeat: int) -> tuple[float, object]:
     return statistics.median(times), result
 
 
+def robobee(repeat: int) -> None:
+    """The RoboBee's plant and closed loop (module docstring)."""
+    from flapping_sil.analysis import robobee_control, robobee_trim
+    from flapping_sil.analysis.wingbeat import flow
+    from flapping_sil.engine.robobee_loop import fly_regulated
+    from flapping_sil.models import robobee as rb
+
+    model = rb.default_model()
+    plant = rb.RoboBeePlant(model)
+    period = model.period
+    set_point = robobee_trim.hover_set_point(model)
+    gains = robobee_control.design_regulator(model, set_point).gains
+    wingbeats = 240                                   # 2 s
+    flow(plant, set_point.state, set_point.cmd, period, period / 200)          # compile
+    fly_regulated(model, gains, set_point.state, 2)
+    t_plant, _ = timed(lambda: flow(plant, set_point.state, set_point.cmd, wingbeats * period, period / 200),
+                       repeat)
+    t_loop, _ = timed(lambda: fly_regulated(model, gains, set_point.state, wingbeats), repeat)
+    xdot = np.empty(plant.n_state)
+    y = np.empty(plant.n_output)
+    x = set_point.state.copy()
+    evals = 20000
+    t_eval, _ = timed(lambda: [plant.evaluate(x, set_point.cmd, plant.params, xdot, y) for _ in range(evals)], repeat)
+    sim = wingbeats * period
+    per_wingbeat = t_plant / wingbeats
+    print(f"RoboBee: {wingbeats} wingbeats ({sim:.1f} s) at 120 Hz, 200 RK4 steps per wingbeat (800 evaluations)")
+    print(f"    plant alone          : {per_wingbeat * 1e6:7.0f} µs per wingbeat ({sim / t_plant:6.1f} sim-s/s, "
+          f"{sim / t_plant:.1f}x real time)")
+    print(f"    one model evaluation : {t_eval / evals * 1e6:7.2f} µs from Python (the compiled loop: "
+          f"{per_wingbeat / 800 * 1e6:.2f} µs)")
+    print(f"    closed loop (regulator at 960 Hz ticks, 8 per wingbeat): {t_loop / wingbeats * 1e6:7.0f} µs per "
+          f"wingbeat ({sim / t_loop:6.1f} sim-s/s); the ticks' Python calls cost "
+          f"{(t_loop - t_plant) / wingbeats * 1e6:.0f} µs of it")
+    print(json.dumps({"metric": "robobee_plant_us_per_wingbeat", "value": round(per_wingbeat * 1e6), "unit": "us"}))
+    print(json.dumps({"metric": "robobee_plant_real_time_factor", "value": round(sim / t_plant, 1), "unit": "x",
+                      "target": 1}))
+    print(json.dumps({"metric": "robobee_closed_loop_real_time_factor", "value": round(sim / t_loop, 1),
+                      "unit": "x"}))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=1000)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--robobee-only", action="store_true", help="only the RoboBee's figures")
     args = parser.parse_args()
+    if args.robobee_only:
+        robobee(args.repeat)
+        return
 
     scenario = load_scenario(config_dir() / "scenarios" / "step_30_nominal.yaml")
     n_ticks = int(DURATION * RATE)
@@ -204,6 +253,7 @@ def main() -> None:
     print(json.dumps({"metric": "batch_floor_imu_noise_only", "value": round(args.runs * DURATION / t_noise),
                       "unit": "sim-s/s", "runs": args.runs}))
     print(json.dumps({"metric": "theta_agreement_vs_solve_ivp", "value": math.degrees(agreement), "unit": "deg"}))
+    robobee(args.repeat)
 
 
 if __name__ == "__main__":

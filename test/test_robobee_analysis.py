@@ -43,7 +43,7 @@ def test_hover_needs_a_stroke_inside_the_joint_limit(hover):
 
 
 def test_a_known_set_point_is_found_again_from_a_perturbed_guess(hover):
-    bumped = tr.SetPoint(hover.speed, hover.climb_deg,
+    bumped = tr.SetPoint(hover.speed, hover.climb_deg, hover.direction,
                          hover.state * (1.0 + 0.05 * np.sin(np.arange(rb.N_STATE))),
                          hover.cmd * np.array([1.1, 1.0, 1.0, 1.0]) + np.array([0.0, 2e3, 0.0, 0.0]),
                          hover.max_stroke_deg, hover.residual, hover.steps_per_period)
@@ -169,9 +169,9 @@ def test_trim_refuses_a_negative_speed():
 
 
 def test_envelope_grid_continues_from_hover_and_writes_its_outputs(tmp_path):
-    from flapping_sil.analysis.robobee_envelope import longitudinal_envelope, write_envelope
+    from flapping_sil.analysis.robobee_envelope import flight_envelope, write_envelope
 
-    env = longitudinal_envelope(MODEL, [0.5, 1.0], [-45.0, 0.0, 45.0], with_modes=False)
+    env = flight_envelope(MODEL, [0.5, 1.0], [-45.0, 0.0, 45.0], with_modes=False)
     assert np.all(np.isfinite(env.max_stroke_deg))
     level = env.max_stroke_deg[:, 1]
     assert level[1] > level[0]                       # faster level flight needs more stroke
@@ -179,9 +179,10 @@ def test_envelope_grid_continues_from_hover_and_writes_its_outputs(tmp_path):
     assert np.all(env.max_stroke_deg[:, 0] < env.max_stroke_deg[:, 1])
     assert env.inside().all() and env.max_speed(0.0) == 1.0
     paths = write_envelope(env, tmp_path)
-    assert [p.name for p in paths] == ["envelope.csv", "envelope.md", "envelope.png"]
+    assert [p.name for p in paths] == ["envelope_longitudinal.csv", "envelope_longitudinal.md",
+                                       "envelope_longitudinal.png"]
     assert all(p.stat().st_size > 0 for p in paths)
-    assert len((tmp_path / "envelope.csv").read_text().splitlines()) == 1 + 6
+    assert len(paths[0].read_text().splitlines()) == 1 + 6
 
 
 def test_robobee_envelope_command_refuses_a_bad_grid(capsys):
@@ -191,3 +192,37 @@ def test_robobee_envelope_command_refuses_a_bad_grid(capsys):
     assert "positive and increasing" in capsys.readouterr().err
     assert main(["robobee-envelope", "--climbs", "120"]) == 2
     assert "[-90, 90]" in capsys.readouterr().err
+    assert main(["robobee-envelope", "--directions", "backward"]) == 2
+    assert "not one of longitudinal, lateral" in capsys.readouterr().err
+
+
+def test_lateral_flight_moves_sideways_and_keeps_the_fore_aft_symmetry(hover):
+    """Eq. 53-54, β* = 90°: one wingbeat moves the robot V* T along +y and not along x;
+    the thrust tilts toward +y (negative roll, FLU); the orbit keeps the fore-aft mirror
+    symmetry with a half-wingbeat shift, so the pitch averages to zero over a wingbeat
+    although it is not zero at phase 0 (as in hover)."""
+    sp = tr.lateral_set_point(MODEL, 0.5, 0.0, guess=hover)
+    plant = rb.RoboBeePlant(MODEL)
+    x_t = wingbeat_map(plant, sp.state, sp.cmd, MODEL.period, sp.steps_per_period)
+    assert x_t[rb.S_Y] - sp.state[rb.S_Y] == pytest.approx(0.5 * MODEL.period, rel=1e-8)
+    assert abs(x_t[rb.S_X] - sp.state[rb.S_X]) < 1e-10 and abs(x_t[rb.S_Z] - sp.state[rb.S_Z]) < 1e-10
+    assert sp.cmd[rb.U_P] == 0.0 and sp.cmd[rb.U_Y] == 0.0 and sp.cmd[rb.U_R] != 0.0
+    roll = 2.0 * math.atan2(sp.state[rb.S_QX], sp.state[rb.S_QW])
+    assert roll < 0.0
+    from flapping_sil.analysis.wingbeat import flow
+
+    _, states = flow(plant, sp.state, sp.cmd, MODEL.period, MODEL.period / sp.steps_per_period, record_every=1)
+    pitch = 2.0 * np.arctan2(states[:-1, rb.S_QY], states[:-1, rb.S_QW])
+    assert abs(pitch.mean()) < 1e-3 * np.abs(pitch).max()
+    assert np.abs(pitch).max() > 1e-3
+
+
+def test_the_lateral_envelope_is_bounded_by_vertical_speed(hover):
+    """Fig. 6b: sideways, the stroke grows with the climb angle at a given speed (the
+    vertical speed costs), while level sideways flight costs no more stroke than hover."""
+    from flapping_sil.analysis.robobee_envelope import flight_envelope
+
+    env = flight_envelope(MODEL, [1.0], [0.0, 90.0], direction="lateral", with_modes=False)
+    level, vertical = env.max_stroke_deg[0]
+    assert vertical > level + 5.0
+    assert level <= hover.max_stroke_deg

@@ -1,11 +1,11 @@
-"""The RoboBee's longitudinal flight envelope and stability over it (Clawson et al. 2020
-§VI-VII, Fig. 6a, 9a, 10a).
+"""The RoboBee's flight envelopes and stability over them (Clawson et al. 2020 §VI-VII,
+Fig. 6, 9a, 10a).
 
-On a grid of commanded speed V* × climb angle γ*, the longitudinal set point
-(:func:`~flapping_sil.analysis.robobee_trim.longitudinal_set_point`) is found by
+On a grid of commanded speed V* × climb angle γ*, the longitudinal (forward) or lateral
+(sideways) set point (:mod:`flapping_sil.analysis.robobee_trim`) is found by
 continuation: along each speed's level flight first, then up and down in γ* from it. Each
 set point records the largest stroke angle it needs (the envelope is its 55° contour,
-Fig. 6a) and the damping ratios of its dominant longitudinal and lateral modes (Fig. 9a,
+Fig. 6a/b) and the damping ratios of its dominant longitudinal and lateral modes (Fig. 9a,
 10a). Points where the solver finds no orbit are NaN.
 """
 
@@ -22,10 +22,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flapping_sil.analysis.robobee_modes import dominant_modes
-from flapping_sil.analysis.robobee_trim import SetPoint, TrimError, hover_set_point, longitudinal_set_point
+from flapping_sil.analysis.robobee_trim import (
+    SetPoint, TrimError, hover_set_point, lateral_set_point, longitudinal_set_point,
+)
 from flapping_sil.models import robobee as rb
 
-__all__ = ["Envelope", "check_grid", "longitudinal_envelope", "write_envelope"]
+__all__ = ["DIRECTIONS", "Envelope", "check_grid", "flight_envelope", "write_envelope"]
+
+#: Flight directions and their set-point solvers.
+DIRECTIONS = {"longitudinal": longitudinal_set_point, "lateral": lateral_set_point}
 
 FloatArray = NDArray[np.float64]
 
@@ -34,6 +39,7 @@ FloatArray = NDArray[np.float64]
 class Envelope:
     """Grid results, arrays of shape (len(speeds), len(climbs_deg)); NaN: no set point."""
 
+    direction: str
     speeds: FloatArray
     climbs_deg: FloatArray
     max_stroke_deg: FloatArray
@@ -86,11 +92,14 @@ def check_grid(speeds: Sequence[float], climbs_deg: Sequence[float]) -> tuple[Fl
     return speeds, climbs
 
 
-def longitudinal_envelope(model: rb.RoboBeeModel, speeds: Sequence[float], climbs_deg: Sequence[float],
-                          with_modes: bool = True,
-                          progress: Callable[[int, int], None] | None = None) -> Envelope:
+def flight_envelope(model: rb.RoboBeeModel, speeds: Sequence[float], climbs_deg: Sequence[float],
+                    direction: str = "longitudinal", with_modes: bool = True,
+                    progress: Callable[[int, int], None] | None = None) -> Envelope:
     """Set points over ``speeds`` (> 0, increasing) × ``climbs_deg``, by continuation."""
     speeds, climbs = check_grid(speeds, climbs_deg)
+    if direction not in DIRECTIONS:
+        raise ValueError(f"direction {direction!r} is not one of {', '.join(DIRECTIONS)}")
+    solve = DIRECTIONS[direction]
     grid = np.full((speeds.size, climbs.size, 8), np.nan)
     level = int(np.argmin(np.abs(climbs)))
     guess: SetPoint | None = hover_set_point(model)
@@ -99,7 +108,7 @@ def longitudinal_envelope(model: rb.RoboBeeModel, speeds: Sequence[float], climb
     for i, v in enumerate(speeds):
         start = guess
         try:
-            base = longitudinal_set_point(model, float(v), float(climbs[level]), guess=start)
+            base = solve(model, float(v), float(climbs[level]), guess=start)
         except TrimError:
             base = None
         if base is None:
@@ -110,20 +119,20 @@ def longitudinal_envelope(model: rb.RoboBeeModel, speeds: Sequence[float], climb
         guess = base
         grid[i, level] = _record(base, model, with_modes)
         done += 1
-        for direction in (1, -1):
+        for step in (1, -1):
             prev = base
-            j = level + direction
+            j = level + step
             while 0 <= j < climbs.size:
                 try:
-                    prev = longitudinal_set_point(model, float(v), float(climbs[j]), guess=prev)
+                    prev = solve(model, float(v), float(climbs[j]), guess=prev)
                     grid[i, j] = _record(prev, model, with_modes)
                 except TrimError:
                     pass     # keep continuing from the last orbit found
                 done += 1
-                j += direction
+                j += step
         if progress:
             progress(done, total)
-    return Envelope(speeds, climbs, *(grid[:, :, k] for k in range(8)),
+    return Envelope(direction, speeds, climbs, *(grid[:, :, k] for k in range(8)),
                     stroke_limit_deg=model.params.stroke_limit_deg)
 
 
@@ -150,9 +159,9 @@ def envelope_csv(env: Envelope) -> str:
 
 
 def envelope_markdown(env: Envelope) -> str:
-    """Max stroke angle per (V*, γ*): the Fig. 6a table; '—' where no set point exists."""
+    """Max stroke angle per (V*, γ*): the Fig. 6 table; '—' where no set point exists."""
     head = "| V* [m/s] \\ γ* [°] | " + " | ".join(f"{g:g}" for g in env.climbs_deg) + " |"
-    lines = [f"Largest stroke angle [°] of each longitudinal set point; the joint allows "
+    lines = [f"Largest stroke angle [°] of each {env.direction} set point; the joint allows "
              f"{env.stroke_limit_deg:g}° (**bold**: outside the envelope).", "", head,
              "|" + "---|" * (env.climbs_deg.size + 1)]
     for i, v in enumerate(env.speeds):
@@ -198,7 +207,8 @@ def plot_envelope(env: Envelope, path: Path) -> Path:
         ax.set_title(title)
         ax.set_xlabel("V* [m/s] (radius), γ* (angle)")
         fig.colorbar(mesh, ax=ax, shrink=0.7)
-    fig.suptitle("RoboBee longitudinal set points (Clawson et al. 2020 Fig. 6a, 9a, 10a)")
+    figure = "6a, 9a, 10a" if env.direction == "longitudinal" else "6b"
+    fig.suptitle(f"RoboBee {env.direction} set points (Clawson et al. 2020 Fig. {figure})")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -206,10 +216,11 @@ def plot_envelope(env: Envelope, path: Path) -> Path:
 
 
 def write_envelope(env: Envelope, out_dir: Path) -> list[Path]:
-    """envelope.csv, envelope.md and envelope.png in ``out_dir``."""
+    """envelope_<direction>.csv, .md and .png in ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = [out_dir / "envelope.csv", out_dir / "envelope.md"]
+    stem = f"envelope_{env.direction}"
+    paths = [out_dir / f"{stem}.csv", out_dir / f"{stem}.md"]
     paths[0].write_text(envelope_csv(env), encoding="utf-8")
     paths[1].write_text(envelope_markdown(env), encoding="utf-8")
-    paths.append(plot_envelope(env, out_dir / "envelope.png"))
+    paths.append(plot_envelope(env, out_dir / f"{stem}.png"))
     return paths

@@ -29,10 +29,12 @@ from scipy.optimize import least_squares
 
 from flapping_sil.analysis.periodic import wingbeat_map
 from flapping_sil.analysis.wingbeat import flow
+from flapping_sil.frames import relative_rotation
 from flapping_sil.models import robobee as rb
 from flapping_sil.models.plant import Plant
 
-__all__ = ["SetPoint", "TrimError", "longitudinal_set_point", "hover_set_point", "DEFAULT_STEPS_PER_PERIOD"]
+__all__ = ["SetPoint", "TrimError", "longitudinal_set_point", "lateral_set_point", "hover_set_point",
+           "DEFAULT_STEPS_PER_PERIOD"]
 
 FloatArray = NDArray[np.float64]
 
@@ -53,6 +55,7 @@ class SetPoint:
 
     speed: float            # V* [m/s]
     climb_deg: float        # γ* [deg]
+    direction: str          # "longitudinal" (along body x, world x) or "lateral" (body y, world y)
     state: FloatArray       # x*(0), drive phase 0
     cmd: FloatArray         # u* = (u_a, u_p, u_y, u_r)
     max_stroke_deg: float   # largest |φ| over the wingbeat, either wing
@@ -175,16 +178,23 @@ def longitudinal_set_point(model: rb.RoboBeeModel, speed: float, climb_deg: floa
         wings = _clamped_wing_orbit(model, u_a, 0.0, np.zeros(2), steps)
         vx, vz = speed * math.cos(climb), speed * math.sin(climb)
         z0 = np.concatenate([wings, [0.0, vx, vz, 0.0, u_a, 0.0]])
-    scale = _scales(model)
-    sol = least_squares(_residual, z0, x_scale=scale, args=(plant, model, speed, climb, steps),
-                        method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=400)
+    return _solve("longitudinal", _residual, _state, _cmd, z0, _scales(model), plant, model, speed, climb_deg,
+                  steps, tolerance, max_nfev=400)
+
+
+def _solve(direction: str, residual, state, command, z0: FloatArray, scale: FloatArray, plant: Plant,
+           model: rb.RoboBeeModel, speed: float, climb_deg: float, steps: int, tolerance: float,
+           max_nfev: int) -> SetPoint:
+    """Damped Gauss-Newton on ``residual``; the set point, or TrimError saying how far it got."""
+    sol = least_squares(residual, z0, x_scale=scale, args=(plant, model, speed, math.radians(climb_deg), steps),
+                        method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=max_nfev)
     worst = float(np.max(np.abs(sol.fun)))
     if not np.all(np.isfinite(sol.x)) or worst > tolerance:
-        raise TrimError(f"no set point for V*={speed} m/s, γ*={climb_deg}°: residual {worst:.2e} "
+        raise TrimError(f"no {direction} set point for V*={speed} m/s, γ*={climb_deg}°: residual {worst:.2e} "
                         f"after {sol.nfev} evaluations ({sol.message})")
-    x_star = _state(sol.x)
-    cmd = _cmd(sol.x)
-    return SetPoint(speed=speed, climb_deg=climb_deg, state=x_star, cmd=cmd,
+    x_star = state(sol.x)
+    cmd = command(sol.x)
+    return SetPoint(speed=speed, climb_deg=climb_deg, direction=direction, state=x_star, cmd=cmd,
                     max_stroke_deg=_max_stroke_deg(plant, model, x_star, cmd, steps),
                     residual=worst, steps_per_period=steps)
 
@@ -192,3 +202,89 @@ def longitudinal_set_point(model: rb.RoboBeeModel, speed: float, climb_deg: floa
 def hover_set_point(model: rb.RoboBeeModel, steps_per_period: int = DEFAULT_STEPS_PER_PERIOD) -> SetPoint:
     """Hover (Eq. 55-56): x*(T) = x*(0) at rest."""
     return longitudinal_set_point(model, 0.0, 0.0, steps_per_period=steps_per_period)
+
+
+# Lateral flight (Eq. 53-54, β* = 90°): sideways along the body's +y axis (to the left;
+# flight to the right is its mirror image), world +y. It keeps the robot's fore-aft
+# mirror symmetry (x → −x with a half-wingbeat shift), so u_p = u_y = 0; every other
+# state of the orbit is free, because that symmetry only relates a state to its value
+# half a wingbeat later (the pitch at phase 0 is not zero, as in hover). Unknowns:
+#     z = (φ, ψ, φ̇, ψ̇ of each wing, roll, pitch, yaw, u, v, w, p, q, r; u_a, u_r)   (19)
+# residuals: all 17 states periodic and the displacement over T equal to
+# V* T (0, cos γ*, sin γ*) (20; the symmetry makes the system consistent).
+_WINGS = _WING + _WING_LEFT
+_BODY = (rb.S_U, rb.S_V, rb.S_W, rb.S_P, rb.S_Q, rb.S_R)
+
+
+def _euler_quaternion(roll: float, pitch: float, yaw: float) -> FloatArray:
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+
+
+def _lateral_state(z: FloatArray) -> FloatArray:
+    x = np.zeros(rb.N_STATE)
+    for k, i in enumerate(_WINGS):
+        x[i] = z[k]
+    x[rb.S_QW:rb.S_QZ + 1] = _euler_quaternion(z[8], z[9], z[10])
+    for k, i in enumerate(_BODY):
+        x[i] = z[11 + k]
+    return x
+
+
+def _lateral_cmd(z: FloatArray) -> FloatArray:
+    return np.array([z[17], 0.0, 0.0, z[18]])
+
+
+def _lateral_scales(model: rb.RoboBeeModel) -> FloatArray:
+    s = _scales(model)
+    return np.concatenate([s[:4], s[:4], [0.1] * 3, [0.1] * 3, [1.0] * 3, [s[8], s[9]]])
+
+
+def _lateral_residual(z: FloatArray, plant: Plant, model: rb.RoboBeeModel, speed: float, climb: float,
+                      steps: int) -> FloatArray:
+    x0 = _lateral_state(z)
+    T = model.period
+    xT = wingbeat_map(plant, x0, _lateral_cmd(z), T, steps)
+    scale = _lateral_scales(model)
+    res = [(xT[i] - x0[i]) / scale[k] for k, i in enumerate(_WINGS)]
+    res += list(relative_rotation(xT[rb.S_QW:rb.S_QZ + 1], x0[rb.S_QW:rb.S_QZ + 1]) / scale[8])
+    res += [(xT[i] - x0[i]) / scale[11 + k] for k, i in enumerate(_BODY)]
+    target = speed * T * np.array([0.0, math.cos(climb), math.sin(climb)])
+    res += list((xT[rb.S_X:rb.S_Z + 1] - x0[rb.S_X:rb.S_Z + 1] - target) / (T * scale[11]))
+    return np.array(res)
+
+
+def _euler(q: FloatArray) -> tuple[float, float, float]:
+    w, i, j, k = q
+    return (math.atan2(2 * (w * i + j * k), 1 - 2 * (i * i + j * j)),
+            math.asin(max(-1.0, min(1.0, 2 * (w * j - k * i)))),
+            math.atan2(2 * (w * k + i * j), 1 - 2 * (j * j + k * k)))
+
+
+def lateral_set_point(model: rb.RoboBeeModel, speed: float, climb_deg: float = 0.0,
+                      guess: SetPoint | None = None,
+                      steps_per_period: int = DEFAULT_STEPS_PER_PERIOD,
+                      tolerance: float = 1e-10) -> SetPoint:
+    """The set point for sideways flight at V* = ``speed``, γ* = ``climb_deg`` (Eq. 53-54).
+
+    ``guess``: a nearby set point (hover, or the last lateral one of a sweep); default
+    hover. Raises TrimError if the solver does not converge.
+    """
+    if speed < 0.0 or not math.isfinite(speed):
+        raise ValueError(f"speed must be finite and >= 0, got {speed}")
+    climb = math.radians(climb_deg)
+    plant = rb.RoboBeePlant(model)
+    steps = steps_per_period
+    start = guess if guess is not None else hover_set_point(model, steps)
+    x = start.state
+    roll, pitch, yaw = _euler(x[rb.S_QW:rb.S_QZ + 1])
+    z0 = np.concatenate([[x[i] for i in _WINGS], [roll, pitch, yaw], [x[i] for i in _BODY],
+                         [start.cmd[rb.U_A], start.cmd[rb.U_R]]])
+    if start.direction != "lateral" or start.speed == 0.0:
+        # body velocity toward the commanded world direction
+        z0[11:14] = speed * np.array([0.0, math.cos(climb), math.sin(climb)])
+    return _solve("lateral", _lateral_residual, _lateral_state, _lateral_cmd, z0, _lateral_scales(model), plant,
+                  model, speed, climb_deg, steps, tolerance, max_nfev=1000)

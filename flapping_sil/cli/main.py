@@ -31,16 +31,18 @@ def main(argv: list[str] | None = None) -> int:
     smap.add_argument("--max-kd", type=float, default=0.2, help="s")
     smap.add_argument("--kp", type=float, default=0.511)
 
-    env = sub.add_parser("robobee-envelope", help="RoboBee longitudinal set points over speed x climb angle: "
-                                                  "flight envelope (55° stroke) and mode damping (Clawson et al. 2020 "
-                                                  "Fig. 6a, 9a, 10a)")
+    env = sub.add_parser("robobee-envelope", help="RoboBee set points over speed x climb angle, forward and "
+                                                  "sideways: flight envelopes (55° stroke) and mode damping "
+                                                  "(Clawson et al. 2020 Fig. 6, 9a, 10a)")
     env.add_argument("--params", type=Path, default=None, help="RoboBee parameter YAML (default config/robobee)")
     env.add_argument("--out", type=Path, default=Path("out/robobee_envelope"))
-    env.add_argument("--speeds", type=float, nargs="+", default=[0.25 * k for k in range(1, 9)], metavar="M_PER_S",
-                     help="commanded speeds V* (positive, increasing; default 0.25 ... 2)")
+    env.add_argument("--speeds", type=float, nargs="+", default=[0.25 * k for k in range(1, 13)], metavar="M_PER_S",
+                     help="commanded speeds V* (positive, increasing; default 0.25 ... 3)")
     env.add_argument("--climbs", type=float, nargs="+", default=[15.0 * k for k in range(-6, 7)], metavar="DEG",
                      help="commanded climb angles γ* in [-90, 90] (default every 15°)")
     env.add_argument("--no-modes", action="store_true", help="skip the wingbeat-map modes (envelope only)")
+    env.add_argument("--directions", nargs="+", default=["longitudinal", "lateral"], metavar="DIR",
+                     help="longitudinal (forward, Fig. 6a) and/or lateral (sideways, Fig. 6b); default both")
 
     graph = sub.add_parser("run", help="fly a scenario run through the ROS 2 node graph (separate processes)")
     graph.add_argument("scenario", type=Path)
@@ -181,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
         from flapping_sil.cli.robobee import envelope
 
         try:
-            return envelope(args.out, args.params, args.speeds, args.climbs, not args.no_modes)
+            return envelope(args.out, args.params, args.speeds, args.climbs, not args.no_modes, args.directions)
         except (ConfigError, ValueError) as exc:
             print(f"flapping-sil robobee-envelope: {exc}", file=sys.stderr)
             return 2

@@ -593,13 +593,15 @@ def robobee_evaluate(x, cmd, p, xdot, y):
             vn = R[0, 0] * vq0 + R[1, 0] * vq1 + R[2, 0] * vq2
             vc = -(R[0, 2] * vq0 + R[1, 2] * vq1 + R[2, 2] * vq2)
             speed2 = vq0 * vq0 + vq1 * vq1 + vq2 * vq2
-            inplane = math.sqrt(vn * vn + vc * vc)
-            if inplane == 0.0:
+            inplane2 = vn * vn + vc * vc
+            if inplane2 == 0.0:
                 continue
+            inplane = math.sqrt(inplane2)
             alpha = math.atan2(abs(vn), abs(vc))
             qdyn = 0.5 * rho * speed2 * chord * dr
-            cl = cl0 * math.sin(2.0 * alpha)
-            cd = cd0 - cd1 * math.cos(2.0 * alpha)
+            # sin 2α and cos 2α from the velocity components (no further transcendentals)
+            cl = cl0 * 2.0 * abs(vn) * abs(vc) / inplane2
+            cd = cd0 - cd1 * (vc * vc - vn * vn) / inplane2
             # In the (normal, chord) plane: drag against (vn, vc); lift normal to it, on the
             # side of the normal force -sign(vn) e_n.
             dn = -vn / inplane
