@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from flapping_sil.analysis.wingbeat import flow, outputs
+from flapping_sil.analysis.robobee_clamped import clamped_wingbeat, sideslip_velocity
+from flapping_sil.analysis.wingbeat import flow
 from flapping_sil.config import ConfigError
 from flapping_sil.models import robobee as rb
 from flapping_sil.models.kernels import KINDS
@@ -117,16 +118,10 @@ def test_symmetric_inputs_give_no_lateral_motion():
     assert np.abs(states[:, rb.S_Q]).max() > 1.0
 
 
-def _clamped_means(cmd, forward_speed=0.0, periods=16):
+def _clamped_means(cmd, forward_speed=0.0):
     """Wingbeat means of the aerodynamic force and torque with the body clamped."""
-    plant = rb.RoboBeePlant(MODEL, clamped=True)
-    x = rb.initial_state(MODEL, cmd[0], cmd[1])
-    x[rb.S_U] = forward_speed
-    x, _ = flow(plant, x, cmd, periods * T, T / 200)
-    x[rb.S_X:rb.S_Z + 1] = 0.0
-    _, states = flow(plant, x, cmd, T, T / 200, record_every=1)
-    y = outputs(plant, states[:-1], cmd)
-    return y[:, rb.Y_FORCE:rb.Y_FORCE + 3].mean(0), y[:, rb.Y_TORQUE:rb.Y_TORQUE + 3].mean(0)
+    means = clamped_wingbeat(MODEL, cmd, np.array([forward_speed, 0.0, 0.0]))
+    return means.force, means.torque
 
 
 def test_a_symmetric_hover_wingbeat_has_no_mean_torque_or_side_force():
@@ -216,3 +211,30 @@ def test_unknown_keys_and_heavy_wings_are_refused(tmp_path):
     (tmp_path / "b.yaml").write_text(table + "wing_mass: 5.0e-5\n")
     with pytest.raises(ConfigError, match="outweigh"):
         rb.load_model(tmp_path / "b.yaml")
+
+
+def test_a_sideslip_lowers_the_mean_wing_pitch_windward_first():
+    """§VIII, Fig. 19 (the model's prediction): in a 0.5 m/s wind the magnitudes of both
+    wings' mean pitch angles are largest in a direct headwind (β = 0, equal on both wings)
+    and fall as the sideslip grows, asymmetrically: the windward (left, β > 0) wing's more."""
+    cmd = np.array([HOVERISH, 0.0, 0.0, 0.0])
+    head = clamped_wingbeat(MODEL, cmd, sideslip_velocity(0.5, 0.0))
+    side = clamped_wingbeat(MODEL, cmd, sideslip_velocity(0.5, 30.0))
+    assert abs(head.pitch_right) > math.radians(1.0)
+    assert head.pitch_right == pytest.approx(head.pitch_left, rel=1e-9)
+    assert abs(side.pitch_left) < abs(head.pitch_left) and abs(side.pitch_right) < abs(head.pitch_right)
+    assert abs(side.pitch_left) < abs(side.pitch_right)
+
+
+def test_a_sideslip_makes_the_restoring_roll_and_yaw_of_the_lateral_mode():
+    """§VIII, Fig. 20 and its sentence: at β = 30° both ΔF₁ and ΔF₃ (Eq. 70, the paper's
+    body frame: x forward, z down) decrease as the wind grows, giving positive roll and yaw
+    torques (paper frame: right wing down, nose right) — the roll-yaw coupling of the
+    lateral mode. In FLU: ΔF₃ (z up) grows, roll torque > 0, yaw torque < 0."""
+    cmd = np.array([HOVERISH, 0.0, 0.0, 0.0])
+    runs = [clamped_wingbeat(MODEL, cmd, sideslip_velocity(v, 30.0)) for v in (0.25, 0.5, 1.0)]
+    df1 = [r.delta_force[0] for r in runs]
+    df3_paper = [-r.delta_force[2] for r in runs]
+    assert df1[0] > df1[1] > df1[2] and df3_paper[0] > df3_paper[1] > df3_paper[2]
+    for r in runs:
+        assert r.torque[0] > 0.0 and r.torque[2] < 0.0

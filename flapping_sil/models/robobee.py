@@ -66,13 +66,15 @@ U_A, U_P, U_Y, U_R = range(4)
 
 EXTRA_OUTPUT_NAMES = ("stroke_right", "stroke_left", "pitch_right", "pitch_left",
                       "aero_force_x", "aero_force_y", "aero_force_z",
-                      "aero_torque_x", "aero_torque_y", "aero_torque_z")
+                      "aero_torque_x", "aero_torque_y", "aero_torque_z",
+                      "aero_force_right_x", "aero_force_right_y", "aero_force_right_z")
 Y_STROKE_R = N_RIGID_BODY_OUTPUTS
 Y_STROKE_L = N_RIGID_BODY_OUTPUTS + 1
 Y_PITCH_R = N_RIGID_BODY_OUTPUTS + 2
 Y_PITCH_L = N_RIGID_BODY_OUTPUTS + 3
 Y_FORCE = N_RIGID_BODY_OUTPUTS + 4      # 3 components, body frame, all aerodynamic forces
 Y_TORQUE = N_RIGID_BODY_OUTPUTS + 7     # 3 components, about G, body frame
+Y_FORCE_RIGHT = N_RIGID_BODY_OUTPUTS + 10   # 3 components, body frame: the right wing's share
 
 # Parameter vector: scalars, then per strip (span position from the stroke axis, chord,
 # width). Wing mass properties are the right wing's, in its local frame about its CoM.
@@ -427,6 +429,9 @@ def robobee_evaluate(x, cmd, p, xdot, y):
     ta0 = 0.0
     ta1 = 0.0
     ta2 = 0.0
+    fr0 = 0.0
+    fr1 = 0.0
+    fr2 = 0.0
 
     # Body: J_v = [I 0 0], J_ω = [0 I 0]; a_b = v̇_b + ω_b × v_b, α_b = ω̇_b.
     mb = p[P_BODY_MASS]
@@ -636,6 +641,10 @@ def robobee_evaluate(x, cmd, p, xdot, y):
             fa0 += fb0
             fa1 += fb1
             fa2 += fb2
+            if wing == 0:
+                fr0 += fb0
+                fr1 += fb1
+                fr2 += fb2
             ta0 += t0
             ta1 += t1
             ta2 += t2
@@ -710,6 +719,9 @@ def robobee_evaluate(x, cmd, p, xdot, y):
     y[Y_TORQUE] = ta0
     y[Y_TORQUE + 1] = ta1
     y[Y_TORQUE + 2] = ta2
+    y[Y_FORCE_RIGHT] = fr0
+    y[Y_FORCE_RIGHT + 1] = fr1
+    y[Y_FORCE_RIGHT + 2] = fr2
 
 
 @njit
