@@ -226,3 +226,17 @@ def test_the_lateral_envelope_is_bounded_by_vertical_speed(hover):
     level, vertical = env.max_stroke_deg[0]
     assert vertical > level + 5.0
     assert level <= hover.max_stroke_deg
+
+
+def test_mode_shapes_the_paper_describes(hover):
+    """§VII: near hover the lateral mode's roll and yaw rates are nearly in phase; in
+    forward flight at 1.5 m/s the longitudinal mode's w oscillates about twice as much as
+    its u (Fig. 12)."""
+    lateral = rm.dominant_modes(hover, MODEL)["lateral"].vector
+    p, r = lateral[5], lateral[7]
+    assert abs(math.degrees(np.angle(p / r))) < 45.0
+    guess = hover
+    for speed in (0.5, 1.0, 1.5):
+        guess = tr.longitudinal_set_point(MODEL, speed, 0.0, guess=guess)
+    longitudinal = rm.dominant_modes(guess, MODEL)["longitudinal"].vector
+    assert 1.5 < abs(longitudinal[4]) / abs(longitudinal[2]) < 2.5
