@@ -70,3 +70,11 @@ def test_a_linkage_whose_crank_cannot_turn_is_refused(links, problem):
 def test_the_design_refuses_an_impossible_amplitude():
     with pytest.raises(ValueError, match="amplitude"):
         design_linkage(190.0)
+
+
+def test_the_plus_minus_70_degree_reading_is_designable_with_poor_transmission():
+    """§5.1's reading (φ₀ = 70° is half the range): a 140° swing; it converges from a
+    near start, but only with transmission angles far outside [40°, 140°]."""
+    design = design_linkage(140.0, start=Linkage(2.8e-3, 15e-3, 3.0e-3, 15e-3), min_transmission_deg=15.0)
+    assert design.converged and design.amplitude_deg == pytest.approx(140.0, abs=1e-6)
+    assert design.transmission_deg[0] < 40.0 and design.transmission_deg[1] > 140.0
