@@ -15,7 +15,8 @@ standard normals. Also the peak memory of (3) (numpy buffers, traced).
 Then the RoboBee (wingbeat-resolved, 120 Hz, 200 RK4 steps per wingbeat): the plant's
 cost per wingbeat and per model evaluation, and its closed loop with the wingbeat regulator
 (one run; the regulator's numpy step once per wingbeat), as sim-s per wall-s against real
-time. The RoboBee has no vectorised batch loop yet: a batch of runs costs runs × one run.
+time, and a batch of runs of that closed loop in one compiled loop, parallel over runs
+(``fly_regulated_batch``).
 
 Prints medians and the ratios, then one JSON line per headline figure. Compile time
 (numba, first call) is measured separately and excluded from the rates.
@@ -133,7 +134,7 @@ def robobee(repeat: int) -> None:
     """The RoboBee's plant and closed loop (module docstring)."""
     from flapping_sil.analysis import robobee_control, robobee_trim
     from flapping_sil.analysis.wingbeat import flow
-    from flapping_sil.engine.robobee_loop import fly_regulated
+    from flapping_sil.engine.robobee_loop import fly_regulated, fly_regulated_batch
     from flapping_sil.models import robobee as rb
 
     model = rb.default_model()
@@ -144,9 +145,13 @@ def robobee(repeat: int) -> None:
     wingbeats = 240                                   # 2 s
     flow(plant, set_point.state, set_point.cmd, period, period / 200)          # compile
     fly_regulated(model, gains, set_point.state, 2)
+    runs = 16
+    starts = np.tile(set_point.state, (runs, 1))
+    fly_regulated_batch(model, gains, starts, 2)
     t_plant, _ = timed(lambda: flow(plant, set_point.state, set_point.cmd, wingbeats * period, period / 200),
                        repeat)
     t_loop, _ = timed(lambda: fly_regulated(model, gains, set_point.state, wingbeats), repeat)
+    t_batch, _ = timed(lambda: fly_regulated_batch(model, gains, starts, wingbeats), repeat)
     xdot = np.empty(plant.n_state)
     y = np.empty(plant.n_output)
     x = set_point.state.copy()
@@ -162,6 +167,10 @@ def robobee(repeat: int) -> None:
     print(f"    closed loop (regulator at 960 Hz ticks, 8 per wingbeat): {t_loop / wingbeats * 1e6:7.0f} µs per "
           f"wingbeat ({sim / t_loop:6.1f} sim-s/s); the ticks' Python calls cost "
           f"{(t_loop - t_plant) / wingbeats * 1e6:.0f} µs of it")
+    print(f"    batch of {runs} closed loops (parallel over runs): {t_batch * 1e3:7.0f} ms "
+          f"({runs * sim / t_batch:6.1f} sim-s/s, {runs * t_loop / t_batch:.2f}x the one-run loop's rate)")
+    print(json.dumps({"metric": "robobee_batch_sim_seconds_per_wall_second", "value": round(runs * sim / t_batch, 1),
+                      "unit": "sim-s/s", "runs": runs}))
     print(json.dumps({"metric": "robobee_plant_us_per_wingbeat", "value": round(per_wingbeat * 1e6), "unit": "us"}))
     print(json.dumps({"metric": "robobee_plant_real_time_factor", "value": round(sim / t_plant, 1), "unit": "x",
                       "target": 1}))

@@ -9,7 +9,7 @@ from flapping_sil.analysis import robobee_control as rc
 from flapping_sil.analysis import robobee_trim as tr
 from flapping_sil.analysis.periodic import TangentSpace
 from flapping_sil.autopilot.robobee_regulator import RegulatorGains, WingbeatRegulator, body_coordinates
-from flapping_sil.engine.robobee_loop import fly_regulated
+from flapping_sil.engine.robobee_loop import fly_regulated, fly_regulated_batch
 from flapping_sil.models import robobee as rb
 
 MODEL = rb.default_model()
@@ -99,3 +99,23 @@ def test_gains_round_trip_through_a_file(hover, tmp_path):
     again = RegulatorGains.load(path)
     for field in RegulatorGains.__dataclass_fields__:
         assert np.array_equal(np.asarray(getattr(again, field)), np.asarray(getattr(design.gains, field)))
+
+
+def test_the_batch_flies_each_run_as_the_single_loop_does(hover):
+    """Three perturbed starts in the compiled, parallel batch: every run equals the
+    one-run loop from the same start, bit for bit (states at each wingbeat, inputs)."""
+    sp, design = hover
+    space = TangentSpace(rb.STATE_NAMES)
+    starts = []
+    for k, angle in enumerate((4.0, -6.0, 9.0)):
+        xi = np.zeros(len(space.names))
+        xi[space.names.index("rot_y")] = math.radians(angle)
+        xi[space.names.index("v")] = 0.05 * k
+        starts.append(space.retract(sp.state, xi))
+    states, inputs = fly_regulated_batch(MODEL, design.gains, np.array(starts), 12)
+    for r, x0 in enumerate(starts):
+        single = fly_regulated(MODEL, design.gains, x0, 12)
+        assert np.array_equal(states[r], single.states[::single.ticks_per_wingbeat])
+        assert np.array_equal(inputs[r], single.inputs)
+    with pytest.raises(ValueError, match="finite rows"):
+        fly_regulated_batch(MODEL, design.gains, np.full((1, rb.N_STATE), np.nan), 2)

@@ -24,13 +24,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
-from flapping_sil.frames import relative_rotation
+from flapping_sil._jit import njit
 from flapping_sil.models import robobee as rb
 
-__all__ = ["BODY_COORDINATES", "STROKE_COORDINATES", "RegulatorGains", "WingbeatRegulator", "body_coordinates"]
+__all__ = ["BODY_COORDINATES", "STROKE_COORDINATES", "RegulatorGains", "WingbeatRegulator", "body_coordinates",
+           "body_coordinates_kernel", "regulator_kernel"]
 
 FloatArray = NDArray[np.float64]
 
@@ -74,12 +77,81 @@ class RegulatorGains:
         return cls(**values)
 
 
+@njit
+def body_coordinates_kernel(x, attitude_star, out):
+    """BODY_COORDINATES of the RoboBee state ``x`` into ``out``: world position, roll and
+    pitch as the body rotation vector log(q*⁻¹ ⊗ q) from ``attitude_star``, body velocity
+    and rates."""
+    aw = attitude_star[0]
+    ax = -attitude_star[1]
+    ay = -attitude_star[2]
+    az = -attitude_star[3]
+    qw = x[rb.S_QW]
+    qx = x[rb.S_QX]
+    qy = x[rb.S_QY]
+    qz = x[rb.S_QZ]
+    rw = aw * qw - ax * qx - ay * qy - az * qz
+    rx = aw * qx + ax * qw + ay * qz - az * qy
+    ry = aw * qy - ax * qz + ay * qw + az * qx
+    rz = aw * qz + ax * qy - ay * qx + az * qw
+    norm = math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
+    if rw < 0.0:
+        norm = -norm
+    rw /= norm
+    rx /= norm
+    ry /= norm
+    rz /= norm
+    s = math.sqrt(rx * rx + ry * ry + rz * rz)
+    scale = 2.0 if s < 1e-300 else 2.0 * math.atan2(s, rw) / s
+    out[0] = x[rb.S_X]
+    out[1] = x[rb.S_Y]
+    out[2] = x[rb.S_Z]
+    out[3] = scale * rx
+    out[4] = scale * ry
+    out[5] = x[rb.S_U]
+    out[6] = x[rb.S_V]
+    out[7] = x[rb.S_W]
+    out[8] = x[rb.S_P]
+    out[9] = x[rb.S_Q]
+    out[10] = x[rb.S_R]
+
+
 def body_coordinates(x: FloatArray, attitude_star: FloatArray) -> FloatArray:
-    """BODY_COORDINATES of a RoboBee state: world position, roll and pitch as the body
-    rotation vector from ``attitude_star`` (qw..qz), body velocity and rates."""
-    rot = relative_rotation(x[rb.S_QW:rb.S_QZ + 1], attitude_star)
-    return np.array([x[rb.S_X], x[rb.S_Y], x[rb.S_Z], rot[0], rot[1], x[rb.S_U], x[rb.S_V], x[rb.S_W],
-                     x[rb.S_P], x[rb.S_Q], x[rb.S_R]])
+    """BODY_COORDINATES of a RoboBee state (:func:`body_coordinates_kernel`)."""
+    out = np.empty(len(BODY_COORDINATES))
+    body_coordinates_kernel(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(attitude_star, dtype=float),
+                            out)
+    return out
+
+
+@njit
+def regulator_kernel(u_star, body_star, velocity_world, period, gain, stroke_a, stroke_b, u_min, u_max,
+                     k, body, stroke, u_out):
+    """One regulator update (module docstring): u_out = clip(u* − K [δb; δs]) for wingbeat
+    ``k``, and ``stroke`` advanced in place. Plain loops, so a batch of runs in a compiled
+    loop and one run from Python give the same bits."""
+    n_body = body.shape[0]
+    n_stroke = stroke.shape[0]
+    for i in range(u_star.shape[0]):
+        acc = 0.0
+        for j in range(n_body):
+            ref = body_star[j]
+            if j < 3:
+                ref += k * period * velocity_world[j]
+            acc += gain[i, j] * (body[j] - ref)
+        for j in range(n_stroke):
+            acc += gain[i, n_body + j] * stroke[j]
+        u_out[i] = min(max(u_star[i] - acc, u_min[i]), u_max[i])
+    new = np.empty(n_stroke)
+    for i in range(n_stroke):
+        acc = 0.0
+        for j in range(n_stroke):
+            acc += stroke_a[i, j] * stroke[j]
+        for j in range(u_star.shape[0]):
+            acc += stroke_b[i, j] * (u_out[j] - u_star[j])
+        new[i] = acc
+    for i in range(n_stroke):
+        stroke[i] = new[i]
 
 
 class WingbeatRegulator:
@@ -104,8 +176,8 @@ class WingbeatRegulator:
         if body.shape != (len(BODY_COORDINATES),) or not np.all(np.isfinite(body)):
             raise ValueError(f"body coordinates must be {len(BODY_COORDINATES)} finite numbers, got {body!r}")
         g = self.gains
-        deviation = np.concatenate([body - self.reference(self.k), self.stroke])
-        u = np.clip(g.u_star - g.gain @ deviation, g.u_min, g.u_max)
-        self.stroke = g.stroke_a @ self.stroke + g.stroke_b @ (u - g.u_star)
+        u = np.empty(len(g.u_star))
+        regulator_kernel(g.u_star, g.body_star, g.velocity_world, g.period, g.gain, g.stroke_a, g.stroke_b,
+                         g.u_min, g.u_max, self.k, body, self.stroke, u)
         self.k += 1
         return u

@@ -4,21 +4,26 @@ The regulator (flapping_sil.autopilot.robobee_regulator) acts once per wingbeat;
 control tick divides the wingbeat into ``ticks_per_wingbeat`` (8 at 120 Hz: a 960 Hz
 tick), and each tick advances the plant with its own compiled step (``Plant.step``, RK4
 with the steps of the set point's wingbeat map), holding the command. A node graph runs
-the same ticks, each in its own process.
+the same ticks, each in its own process. :func:`fly_regulated_batch` flies many runs in
+one compiled loop, parallel over runs, with the same kernels in the same order: each run
+equals :func:`fly_regulated` from the same start, bit for bit.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from flapping_sil.autopilot.robobee_regulator import RegulatorGains, WingbeatRegulator, body_coordinates
+from flapping_sil.autopilot.robobee_regulator import (
+    RegulatorGains, WingbeatRegulator, body_coordinates, body_coordinates_kernel, regulator_kernel,
+)
 from flapping_sil.models import robobee as rb
-from flapping_sil.models.integrators import new_work
+from flapping_sil.models.integrators import new_work, rk4_integrate
 
-__all__ = ["RegulatedFlight", "fly_regulated"]
+__all__ = ["RegulatedFlight", "fly_regulated", "fly_regulated_batch"]
 
 FloatArray = NDArray[np.float64]
 
@@ -57,3 +62,46 @@ def fly_regulated(model: rb.RoboBeeModel, gains: RegulatorGains, x0: FloatArray,
             plant.step(x, u, plant.params, tick, n_sub, work, y)
             states[k * ticks_per_wingbeat + j + 1] = x
     return RegulatedFlight(np.arange(n + 1) * tick, states, inputs, ticks_per_wingbeat)
+
+
+@numba.njit(parallel=True, nogil=True, cache=True)
+def _batch(x, p, u_star, body_star, velocity_world, period, gain, stroke_a, stroke_b, u_min, u_max, attitude_star,
+           wingbeats, ticks, n_sub, tick, states, inputs):
+    n_runs, n_state = x.shape
+    for r in numba.prange(n_runs):
+        xr = x[r]
+        work = np.empty((5, n_state))
+        y = np.empty(rb.N_RIGID_BODY_OUTPUTS + len(rb.EXTRA_OUTPUT_NAMES))
+        body = np.empty(11)
+        stroke = np.zeros(4)
+        u = np.empty(4)
+        states[r, 0] = xr
+        for k in range(wingbeats):
+            body_coordinates_kernel(xr, attitude_star, body)
+            regulator_kernel(u_star, body_star, velocity_world, period, gain, stroke_a, stroke_b, u_min, u_max,
+                             k, body, stroke, u)
+            inputs[r, k] = u
+            for _ in range(ticks):
+                rk4_integrate(rb.robobee_evaluate, xr, u, p, tick, n_sub, work, y)
+            states[r, k + 1] = xr
+
+
+def fly_regulated_batch(model: rb.RoboBeeModel, gains: RegulatorGains, x0: FloatArray, wingbeats: int,
+                        ticks_per_wingbeat: int = 8, steps_per_wingbeat: int = 200) -> tuple[FloatArray, FloatArray]:
+    """Fly every start state in ``x0`` (runs × n_state) like :func:`fly_regulated`, in one
+    compiled loop parallel over runs. Returns the states at the start of every wingbeat
+    and after the last (runs × (wingbeats + 1) × n_state) and the inputs (runs ×
+    wingbeats × 4)."""
+    if steps_per_wingbeat % ticks_per_wingbeat:
+        raise ValueError(f"{steps_per_wingbeat} RK4 steps per wingbeat do not divide into {ticks_per_wingbeat} ticks")
+    x = np.array(x0, dtype=float, ndmin=2)
+    if x.shape[1] != rb.N_STATE or not np.all(np.isfinite(x)):
+        raise ValueError(f"start states must be finite rows of {rb.N_STATE} RoboBee states")
+    plant = rb.RoboBeePlant(model)
+    states = np.empty((x.shape[0], wingbeats + 1, rb.N_STATE))
+    inputs = np.empty((x.shape[0], wingbeats, 4))
+    g = gains
+    _batch(x, plant.params, g.u_star, g.body_star, g.velocity_world, g.period, g.gain, g.stroke_a, g.stroke_b,
+           g.u_min, g.u_max, g.attitude_star, wingbeats, ticks_per_wingbeat, steps_per_wingbeat // ticks_per_wingbeat,
+           model.period / ticks_per_wingbeat, states, inputs)
+    return states, inputs
