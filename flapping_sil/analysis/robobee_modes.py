@@ -20,7 +20,7 @@ from flapping_sil.analysis.dmd import DMD, dmd, eigenplane_normal, snapshot_pair
 from flapping_sil.analysis.periodic import Modes, TangentSpace, linearise_map, modes
 from flapping_sil.analysis.robobee_trim import SetPoint
 from flapping_sil.analysis.wingbeat import flow
-from flapping_sil.frames import relative_rotation
+from flapping_sil.autopilot.robobee_regulator import body_coordinates
 from flapping_sil.models import robobee as rb
 
 __all__ = ["BODY_STATES", "DominantMode", "LATERAL_PLANE", "LONGITUDINAL_PLANE", "dominant_modes",
@@ -108,12 +108,9 @@ def dominant_modes(set_point: SetPoint, model: rb.RoboBeeModel) -> dict[str, Dom
 
 def stroboscopic_body_states(states: FloatArray, reference: FloatArray) -> FloatArray:
     """BODY_STATES of states sampled once per wingbeat, the attitude as the body rotation
-    vector from the set point's attitude ``reference`` (qw..qz)."""
-    out = np.empty((len(states), len(BODY_STATES)))
-    for i, x in enumerate(states):
-        rot = relative_rotation(x[rb.S_QW:rb.S_QZ + 1], reference)
-        out[i] = (rot[0], rot[1], x[rb.S_U], x[rb.S_V], x[rb.S_W], x[rb.S_P], x[rb.S_Q], x[rb.S_R])
-    return out
+    vector from the set point's attitude ``reference`` (qw..qz): the regulator's body
+    coordinates without the position."""
+    return np.array([body_coordinates(x, reference)[3:] for x in states]).reshape(len(states), len(BODY_STATES))
 
 
 def simulated_dmd(set_point: SetPoint, model: rb.RoboBeeModel, trials: int = 15, wingbeats: int = 12,

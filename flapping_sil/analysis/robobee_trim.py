@@ -21,13 +21,14 @@ flight envelope; the solver reports the largest stroke angle of every orbit it f
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
 from flapping_sil.analysis.periodic import wingbeat_map
+from flapping_sil.analysis.robobee_clamped import clamped_wingbeat
 from flapping_sil.analysis.wingbeat import flow
 from flapping_sil.frames import relative_rotation
 from flapping_sil.models import robobee as rb
@@ -120,22 +121,6 @@ def _clamped_wing_orbit(model: rb.RoboBeeModel, u_a: float, u_p: float, body: Fl
     return np.array([x[i] for i in _WING])
 
 
-def _mean_clamped_lift(model: rb.RoboBeeModel, u_a: float, steps: int) -> float:
-    plant = rb.RoboBeePlant(model, clamped=True)
-    T = model.period
-    x = rb.initial_state(model, u_a)
-    cmd = np.array([u_a, 0.0, 0.0, 0.0])
-    x, _ = flow(plant, x, cmd, 8 * T, T / steps)
-    _, states = flow(plant, x, cmd, T, T / steps, record_every=1)
-    y = np.empty(plant.n_output)
-    xdot = np.empty(plant.n_state)
-    lift = 0.0
-    for s in states[:-1]:
-        plant.evaluate(np.ascontiguousarray(s), cmd, plant.params, xdot, y)
-        lift += y[rb.Y_FORCE + 2]
-    return lift / (len(states) - 1)
-
-
 def _max_stroke_deg(plant: Plant, model: rb.RoboBeeModel, sp_state: FloatArray, cmd: FloatArray,
                     steps: int) -> float:
     T = model.period
@@ -174,7 +159,8 @@ def longitudinal_set_point(model: rb.RoboBeeModel, speed: float, climb_deg: floa
         ww = 2.0 * math.pi * model.params.actuator_frequency_hz
         wf = 2.0 * math.pi * model.params.flapping_frequency_hz
         ref = 2.0 * math.radians(30.0) * abs(complex(ww * ww - wf * wf, 2.0 * model.params.actuator_damping * ww * wf))
-        u_a = ref * math.sqrt(weight / _mean_clamped_lift(model, ref, steps))   # lift ∝ amplitude²
+        lift = clamped_wingbeat(model, np.array([ref, 0.0, 0.0, 0.0]), settle_wingbeats=8, steps_per_period=steps).force[2]
+        u_a = ref * math.sqrt(weight / lift)   # lift ∝ amplitude²
         wings = _clamped_wing_orbit(model, u_a, 0.0, np.zeros(2), steps)
         vx, vz = speed * math.cos(climb), speed * math.sin(climb)
         z0 = np.concatenate([wings, [0.0, vx, vz, 0.0, u_a, 0.0]])

@@ -37,6 +37,7 @@ autonomous like every plant's.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -214,7 +215,7 @@ class RoboBeeModel:
     params: RoboBeeParams
     wing: WingShape
 
-    @property
+    @functools.cached_property
     def wing_mass(self) -> WingMass:
         return wing_mass_properties(self.wing, self.params.wing_mass, self.params.wing_membrane_fraction)
 
@@ -423,6 +424,7 @@ def robobee_evaluate(x, cmd, p, xdot, y):
     axis_dev = np.empty(3)
     ep = np.empty(3)
     Iw = np.empty((3, 3))
+    ij = np.empty((3, 8))       # I_w J_ω of the current wing
     fa0 = 0.0
     fa1 = 0.0
     fa2 = 0.0
@@ -548,13 +550,15 @@ def robobee_evaluate(x, cmd, p, xdot, y):
         jw[0, col] = ep[0]
         jw[1, col] = ep[1]
         jw[2, col] = ep[2]
+        for k in range(3):
+            for b in range(8):
+                ij[k, b] = Iw[k, 0] * jw[0, b] + Iw[k, 1] * jw[1, b] + Iw[k, 2] * jw[2, b]
         for a in range(8):
             for b in range(8):
                 acc = 0.0
                 for k in range(3):
                     acc += mw * jv[k, a] * jv[k, b]
-                    ik = Iw[k, 0] * jw[0, b] + Iw[k, 1] * jw[1, b] + Iw[k, 2] * jw[2, b]
-                    acc += jw[k, a] * ik
+                    acc += jw[k, a] * ij[k, b]
                 M[a, b] += acc
 
         # Generalized forces of gravity and the inertial bias.
