@@ -57,6 +57,30 @@ def transported_pitch(theta, previous):
     return continuous_pitch(w, y, previous)
 
 
+@njit
+def relative_rotation_kernel(ref, qw, qx, qy, qz):
+    """(x, y, z) of log(ref⁻¹ ⊗ q), the rotation vector in the reference's body frame from
+    the unit quaternion ``ref`` (qw..qz) to q (:func:`relative_rotation`, as a kernel)."""
+    aw = ref[0]
+    ax = -ref[1]
+    ay = -ref[2]
+    az = -ref[3]
+    rw = aw * qw - ax * qx - ay * qy - az * qz
+    rx = aw * qx + ax * qw + ay * qz - az * qy
+    ry = aw * qy - ax * qz + ay * qw + az * qx
+    rz = aw * qz + ax * qy - ay * qx + az * qw
+    norm = math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
+    if rw < 0.0:
+        norm = -norm
+    rw /= norm
+    rx /= norm
+    ry /= norm
+    rz /= norm
+    s = math.sqrt(rx * rx + ry * ry + rz * rz)
+    scale = 2.0 if s < 1e-300 else 2.0 * math.atan2(s, rw) / s
+    return scale * rx, scale * ry, scale * rz
+
+
 def pitch_to_quaternion(theta: float) -> tuple[float, float, float, float]:
     """Orientation (w, x, y, z) of the FLU body in the ENU world for pitch θ about +y."""
     w, y = pitch_quaternion(float(theta))

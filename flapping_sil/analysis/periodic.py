@@ -10,6 +10,7 @@ every other state stays as it is. So the map of a RoboBee has the paper's 20 sta
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,7 +19,7 @@ from flapping_sil.analysis.wingbeat import flow
 from flapping_sil.frames import quaternion_multiply, relative_rotation, rotation_exp
 from flapping_sil.models.plant import Plant
 
-__all__ = ["Modes", "TangentSpace", "linearise_map", "modes", "wingbeat_map"]
+__all__ = ["Modes", "TangentSpace", "input_jacobian", "linearise_map", "modes", "state_jacobian", "wingbeat_map"]
 
 FloatArray = NDArray[np.float64]
 QUATERNION = ("qw", "qx", "qy", "qz")
@@ -91,16 +92,38 @@ def linearise_map(plant: Plant, x_star: FloatArray, cmd: FloatArray, period: flo
                   steps_per_period: int, eps: float = 1e-6) -> FloatArray:
     """Jacobian of the wingbeat map at ``x_star`` in tangent coordinates (central
     differences of step ``eps`` per coordinate, Eq. 62)."""
-    space = TangentSpace(plant.state_names)
-    base = wingbeat_map(plant, x_star, cmd, period, steps_per_period)
+    return state_jacobian(lambda x: wingbeat_map(plant, x, cmd, period, steps_per_period),
+                          TangentSpace(plant.state_names), x_star, eps)
+
+
+def state_jacobian(step: Callable[[FloatArray], FloatArray], space: TangentSpace, x_star: FloatArray,
+                   eps: float = 1e-6) -> FloatArray:
+    """∂step/∂x at ``x_star`` in ``space``'s tangent coordinates, for any one-wingbeat map
+    ``step`` (central differences of step ``eps`` per coordinate)."""
+    base = step(x_star)
     n = len(space.names)
     jac = np.empty((n, n))
     for j in range(n):
         d = np.zeros(n)
         d[j] = eps
-        plus = wingbeat_map(plant, space.retract(x_star, d), cmd, period, steps_per_period)
-        minus = wingbeat_map(plant, space.retract(x_star, -d), cmd, period, steps_per_period)
+        plus = step(space.retract(x_star, d))
+        minus = step(space.retract(x_star, -d))
         jac[:, j] = (space.local(plus, base) - space.local(minus, base)) / (2.0 * eps)
+    return jac
+
+
+def input_jacobian(step: Callable[[FloatArray, FloatArray], FloatArray], space: TangentSpace, x_star: FloatArray,
+                   u_star: FloatArray, du: FloatArray) -> FloatArray:
+    """∂step/∂u at (``x_star``, ``u_star``) in tangent coordinates, for a one-wingbeat map
+    ``step(x, u)``; central differences of ``du`` (one step per input)."""
+    base = step(x_star, u_star)
+    jac = np.empty((len(space.names), len(u_star)))
+    for j in range(len(u_star)):
+        d = np.zeros(len(u_star))
+        d[j] = du[j]
+        plus = step(x_star, u_star + d)
+        minus = step(x_star, u_star - d)
+        jac[:, j] = (space.local(plus, base) - space.local(minus, base)) / (2.0 * du[j])
     return jac
 
 

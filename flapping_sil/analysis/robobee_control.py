@@ -21,6 +21,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
+from flapping_sil.analysis import periodic
 from flapping_sil.analysis.periodic import TangentSpace, linearise_map, wingbeat_map
 from flapping_sil.analysis.robobee_trim import SetPoint
 from flapping_sil.autopilot.robobee_regulator import (
@@ -65,19 +66,11 @@ class Design:
 
 def input_jacobian(plant, set_point: SetPoint, period: float, rel: float = 1e-4) -> FloatArray:
     """∂P/∂u of the wingbeat map at the set point, tangent coordinates (central differences)."""
-    space = TangentSpace(plant.state_names)
     steps = set_point.steps_per_period
-    base = wingbeat_map(plant, set_point.state, set_point.cmd, period, steps)
     scale = np.array([set_point.cmd[rb.U_A], 1.0, 1.0, set_point.cmd[rb.U_A]])
     scale[1] = scale[2] = (2.0 * math.pi / period) ** 2     # ~ω² of the drive
-    jac = np.empty((len(space.names), len(scale)))
-    for j in range(len(scale)):
-        du = np.zeros(len(scale))
-        du[j] = rel * scale[j]
-        plus = wingbeat_map(plant, set_point.state, set_point.cmd + du, period, steps)
-        minus = wingbeat_map(plant, set_point.state, set_point.cmd - du, period, steps)
-        jac[:, j] = (space.local(plus, base) - space.local(minus, base)) / (2.0 * du[j])
-    return jac
+    return periodic.input_jacobian(lambda x, u: wingbeat_map(plant, x, u, period, steps),
+                                   TangentSpace(plant.state_names), set_point.state, set_point.cmd, rel * scale)
 
 
 def _input_bounds(model: rb.RoboBeeModel, u_star: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -22,14 +22,13 @@ angle is a neutral direction the regulator leaves alone and u_y stays at its tri
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
-
-import math
 
 import numpy as np
 from numpy.typing import NDArray
 
 from flapping_sil._jit import njit
+from flapping_sil.autopilot.gains_file import NpzRecord
+from flapping_sil.frames import relative_rotation_kernel
 from flapping_sil.models import robobee as rb
 
 __all__ = ["BODY_COORDINATES", "STROKE_COORDINATES", "RegulatorGains", "WingbeatRegulator", "body_coordinates",
@@ -44,7 +43,7 @@ STROKE_COORDINATES = ("stroke_right", "stroke_rate_right", "stroke_left", "strok
 
 
 @dataclass(frozen=True)
-class RegulatorGains:
+class RegulatorGains(NpzRecord):
     """Everything the regulator needs at run time (no model, no solver).
 
     ``u_star`` (4), ``body_star`` (the set point's body coordinates at phase 0, 11, the
@@ -66,48 +65,18 @@ class RegulatorGains:
     u_min: FloatArray
     u_max: FloatArray
 
-    def save(self, path: str | Path) -> None:
-        np.savez(path, **{k: np.asarray(getattr(self, k)) for k in self.__dataclass_fields__})
-
-    @classmethod
-    def load(cls, path: str | Path) -> "RegulatorGains":
-        with np.load(path) as data:
-            values = {k: data[k] for k in cls.__dataclass_fields__}
-        values["period"] = float(values["period"])
-        return cls(**values)
-
 
 @njit
 def body_coordinates_kernel(x, attitude_star, out):
     """BODY_COORDINATES of the RoboBee state ``x`` into ``out``: world position, roll and
     pitch as the body rotation vector log(q*⁻¹ ⊗ q) from ``attitude_star``, body velocity
     and rates."""
-    aw = attitude_star[0]
-    ax = -attitude_star[1]
-    ay = -attitude_star[2]
-    az = -attitude_star[3]
-    qw = x[rb.S_QW]
-    qx = x[rb.S_QX]
-    qy = x[rb.S_QY]
-    qz = x[rb.S_QZ]
-    rw = aw * qw - ax * qx - ay * qy - az * qz
-    rx = aw * qx + ax * qw + ay * qz - az * qy
-    ry = aw * qy - ax * qz + ay * qw + az * qx
-    rz = aw * qz + ax * qy - ay * qx + az * qw
-    norm = math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
-    if rw < 0.0:
-        norm = -norm
-    rw /= norm
-    rx /= norm
-    ry /= norm
-    rz /= norm
-    s = math.sqrt(rx * rx + ry * ry + rz * rz)
-    scale = 2.0 if s < 1e-300 else 2.0 * math.atan2(s, rw) / s
+    rot_x, rot_y, _ = relative_rotation_kernel(attitude_star, x[rb.S_QW], x[rb.S_QX], x[rb.S_QY], x[rb.S_QZ])
     out[0] = x[rb.S_X]
     out[1] = x[rb.S_Y]
     out[2] = x[rb.S_Z]
-    out[3] = scale * rx
-    out[4] = scale * ry
+    out[3] = rot_x
+    out[4] = rot_y
     out[5] = x[rb.S_U]
     out[6] = x[rb.S_V]
     out[7] = x[rb.S_W]

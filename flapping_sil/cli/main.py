@@ -44,6 +44,18 @@ def main(argv: list[str] | None = None) -> int:
     env.add_argument("--directions", nargs="+", default=["longitudinal", "lateral"], metavar="DIR",
                      help="longitudinal (forward, Fig. 6a) and/or lateral (sideways, Fig. 6b); default both")
 
+    fbh = sub.add_parser("fourbar-hover", help="four-bar robot: hovering limit cycle, once-per-wingbeat LQR and "
+                                               "recovery from perturbations (Vejdani et al. §4-6, Figs. 7-9)")
+    fbh.add_argument("--params", type=Path, default=None, help="four-bar parameter YAML (default config/fourbar)")
+    fbh.add_argument("--out", type=Path, default=Path("out/fourbar"))
+    fbh.add_argument("--case", action="append", default=[], metavar="KIND=SIZE",
+                     help="a perturbation to fly (repeatable; default: every kind at several sizes); kinds: "
+                          "nose_down, nose_up, roll, yaw (deg), pitch_rate, roll_rate (deg/s), lateral_gust, "
+                          "vertical_gust, forward_gust (m/s)")
+    fbh.add_argument("--wingbeats", type=int, default=60)
+    fbh.add_argument("--figure", default="nose_down=10", metavar="KIND=SIZE",
+                     help="the recovery drawn like Figs. 8-9 (default nose_down=10)")
+
     graph = sub.add_parser("run", help="fly a scenario run through the ROS 2 node graph (separate processes)")
     graph.add_argument("scenario", type=Path)
     graph.add_argument("--run", type=int, default=0, help="index of the run (variant x repeat)")
@@ -186,6 +198,15 @@ def main(argv: list[str] | None = None) -> int:
             return envelope(args.out, args.params, args.speeds, args.climbs, not args.no_modes, args.directions)
         except (ConfigError, ValueError) as exc:
             print(f"flapping-sil robobee-envelope: {exc}", file=sys.stderr)
+            return 2
+    if args.command == "fourbar-hover":
+        from flapping_sil.analysis.fourbar_trim import TrimError
+        from flapping_sil.cli.fourbar import hover
+
+        try:
+            return hover(args.out, args.params, args.case, args.wingbeats, args.figure)
+        except (ConfigError, ValueError, TrimError) as exc:
+            print(f"flapping-sil fourbar-hover: {exc}", file=sys.stderr)
             return 2
     if args.command == "recover":
         from flapping_sil.bags.reader import BagError

@@ -50,6 +50,7 @@ N_RIGID_BODY_OUTPUTS = len(RIGID_BODY_OUTPUT_NAMES)
 #: Robot ids (:data:`flapping_sil.models.kernels.KINDS`: those the batch engine flies).
 PLANT_NIMBLE = 0
 PLANT_ROBOBEE = 1
+PLANT_FOURBAR = 2
 
 
 @dataclass(frozen=True)

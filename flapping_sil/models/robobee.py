@@ -49,6 +49,7 @@ from flapping_sil.config import ConfigError, build, load_yaml, param
 from flapping_sil.models import plant as out
 from flapping_sil.models.integrators import fixed_step_flow, rk4_integrate
 from flapping_sil.models.plant import N_RIGID_BODY_OUTPUTS, PLANT_ROBOBEE, Plant
+from flapping_sil.models.rigid_body import body_kinematics, body_outputs, unit_attitude
 from flapping_sil.paths import config_dir
 
 # State vector layout: the paper's Eq. (16) with a quaternion for the body attitude and
@@ -388,24 +389,7 @@ def robobee_evaluate(x, cmd, p, xdot, y):
     theta_w_acc = -th_m * nh * nh * wf * wf * math.cos(arg)
 
     # Body attitude: world-from-body rotation of the unit quaternion.
-    qw = x[S_QW]
-    qx = x[S_QX]
-    qy = x[S_QY]
-    qz = x[S_QZ]
-    qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    qw /= qn
-    qx /= qn
-    qy /= qn
-    qz /= qn
-    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r01 = 2.0 * (qx * qy - qw * qz)
-    r02 = 2.0 * (qx * qz + qw * qy)
-    r10 = 2.0 * (qx * qy + qw * qz)
-    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r12 = 2.0 * (qy * qz - qw * qx)
-    r20 = 2.0 * (qx * qz - qw * qy)
-    r21 = 2.0 * (qy * qz + qw * qx)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    qw, qx, qy, qz, r00, r01, r02, r10, r11, r12, r20, r21, r22 = unit_attitude(x, S_X)
     # gravity in body coordinates: Rᵀ (0, 0, -g)
     gb0 = -g * r20
     gb1 = -g * r21
@@ -681,31 +665,13 @@ def robobee_evaluate(x, cmd, p, xdot, y):
     xdot[S_DPSI_R] = acc[6]
     xdot[S_DPSI_L] = acc[7]
     # Position: world velocity R v_b; attitude: q̇ = ½ q ⊗ (0, ω_b).
-    xdot[S_X] = r00 * vb0 + r01 * vb1 + r02 * vb2
-    xdot[S_Y] = r10 * vb0 + r11 * vb1 + r12 * vb2
-    xdot[S_Z] = r20 * vb0 + r21 * vb1 + r22 * vb2
-    xdot[S_QW] = 0.5 * (-qx * wb0 - qy * wb1 - qz * wb2)
-    xdot[S_QX] = 0.5 * (qw * wb0 + qy * wb2 - qz * wb1)
-    xdot[S_QY] = 0.5 * (qw * wb1 + qz * wb0 - qx * wb2)
-    xdot[S_QZ] = 0.5 * (qw * wb2 + qx * wb1 - qy * wb0)
+    body_kinematics(x, xdot, S_X, qw, qx, qy, qz, r00, r01, r02, r10, r11, r12, r20, r21, r22)
     for i in range(3):
         xdot[S_U + i] = acc[i]
         xdot[S_P + i] = acc[3 + i]
     xdot[S_PHASE] = wf
 
-    y[out.OUT_POS_X] = x[S_X]
-    y[out.OUT_POS_Y] = x[S_Y]
-    y[out.OUT_POS_Z] = x[S_Z]
-    # ZYX (yaw-pitch-roll) Euler angles of the body in the world.
-    y[out.OUT_ROLL] = math.atan2(r21, r22)
-    y[out.OUT_PITCH] = math.asin(max(-1.0, min(1.0, -r20)))
-    y[out.OUT_YAW] = math.atan2(r10, r00)
-    y[out.OUT_VEL_U] = vb0
-    y[out.OUT_VEL_V] = vb1
-    y[out.OUT_VEL_W] = vb2
-    y[out.OUT_RATE_P] = wb0
-    y[out.OUT_RATE_Q] = wb1
-    y[out.OUT_RATE_R] = wb2
+    body_outputs(x, y, S_X, r00, r10, r20, r21, r22)
     # Specific force at G: its inertial acceleration minus gravity, body frame.
     c0, c1, c2 = _cross(wb0, wb1, wb2, vb0, vb1, vb2)
     y[out.OUT_FORCE_X] = acc[0] + c0 - gb0

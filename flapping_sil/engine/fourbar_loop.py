@@ -1,0 +1,112 @@
+"""The four-bar robot's closed loop in one process: whole wingbeats of the plant and the
+regulator's update at every downstroke start (Vejdani et al. §5.2, §6).
+
+The plant flies each wingbeat with the kink-aligned integrator
+(:func:`flapping_sil.models.fourbar.fourbar_wingbeat`); the regulator
+(:mod:`flapping_sil.autopilot.fourbar_regulator`) sees the state at the section, with
+truth feedback. :func:`fly_regulated_batch` flies many runs in one compiled loop, parallel
+over runs, with the same kernels in the same order: each run equals
+:func:`fly_regulated` from the same start, bit for bit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from flapping_sil.autopilot.fourbar_regulator import (
+    COORDINATES, FourBarGains, regulator_kernel, section_coordinates_kernel,
+)
+from flapping_sil.models import fourbar as fb
+from flapping_sil.models.integrators import new_work
+
+__all__ = ["RegulatedFlight", "fly_regulated", "fly_regulated_batch"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RegulatedFlight:
+    """The state at every section (first row: the start, last: after the last wingbeat),
+    the durations of every wingbeat and, if recorded, every RK4 step's state."""
+
+    sections: FloatArray        # (wingbeats + 1, n_state)
+    inputs: FloatArray          # (wingbeats, 6)
+    steps: FloatArray | None    # (wingbeats, 6 × steps_per_piece, n_state)
+
+    @property
+    def periods(self) -> FloatArray:
+        return self.inputs[:, :4].sum(axis=1)
+
+    @property
+    def section_times(self) -> FloatArray:
+        return np.concatenate([[0.0], np.cumsum(self.periods)])
+
+
+def _check_start(x0: FloatArray) -> FloatArray:
+    x = np.array(x0, dtype=float, ndmin=2)
+    if x.shape[1] != fb.N_STATE or not np.all(np.isfinite(x)):
+        raise ValueError(f"start states must be finite rows of {fb.N_STATE} four-bar states")
+    return x
+
+
+def fly_regulated(model: fb.FourBarModel, gains: FourBarGains, x0: FloatArray, wingbeats: int,
+                  steps_per_piece: int, record: bool = False) -> RegulatedFlight:
+    """Fly ``wingbeats`` wingbeats from ``x0`` (at a section) under the regulator."""
+    x = _check_start(x0)[0].copy()
+    plant = fb.FourBarPlant(model)
+    work = new_work(fb.N_STATE)
+    y = np.empty(plant.n_output)
+    coords = np.empty(len(COORDINATES))
+    sections = np.empty((wingbeats + 1, fb.N_STATE))
+    inputs = np.empty((wingbeats, 6))
+    steps = np.empty((wingbeats, 6 * steps_per_piece, fb.N_STATE)) if record else None
+    sections[0] = x
+    g = gains
+    for k in range(wingbeats):
+        section_coordinates_kernel(x, g.attitude_star, coords)
+        u = np.empty(6)
+        regulator_kernel(g.u_star, g.x_star, g.gain, g.u_min, g.u_max, g.min_segment, coords, u)
+        inputs[k] = u
+        fb.fourbar_wingbeat(x, u, plant.params, steps_per_piece, work, y, record,
+                            steps[k] if record else np.empty((0, fb.N_STATE)))
+        sections[k + 1] = x
+    return RegulatedFlight(sections, inputs, steps)
+
+
+@numba.njit(parallel=True, nogil=True, cache=True)
+def _batch(x, p, u_star, x_star, attitude_star, gain, u_min, u_max, min_segment, wingbeats, steps_per_piece,
+           sections, inputs):
+    n_runs, n_state = x.shape
+    for r in numba.prange(n_runs):
+        xr = x[r]
+        work = np.empty((5, n_state))
+        y = np.empty(fb.N_RIGID_BODY_OUTPUTS + len(fb.EXTRA_OUTPUT_NAMES))
+        coords = np.empty(12)
+        none = np.empty((0, n_state))
+        sections[r, 0] = xr
+        for k in range(wingbeats):
+            section_coordinates_kernel(xr, attitude_star, coords)
+            u = np.empty(6)
+            regulator_kernel(u_star, x_star, gain, u_min, u_max, min_segment, coords, u)
+            inputs[r, k] = u
+            fb.fourbar_wingbeat(xr, u, p, steps_per_piece, work, y, False, none)
+            sections[r, k + 1] = xr
+
+
+def fly_regulated_batch(model: fb.FourBarModel, gains: FourBarGains, x0: FloatArray, wingbeats: int,
+                        steps_per_piece: int) -> tuple[FloatArray, FloatArray]:
+    """Fly every start state in ``x0`` (runs × n_state) like :func:`fly_regulated`, in one
+    compiled loop parallel over runs. Returns the sections (runs × (wingbeats + 1) ×
+    n_state) and the durations (runs × wingbeats × 6)."""
+    x = _check_start(x0)
+    plant = fb.FourBarPlant(model)
+    sections = np.empty((x.shape[0], wingbeats + 1, fb.N_STATE))
+    inputs = np.empty((x.shape[0], wingbeats, 6))
+    g = gains
+    _batch(x, plant.params, g.u_star, g.x_star, g.attitude_star, g.gain, g.u_min, g.u_max, g.min_segment,
+           wingbeats, steps_per_piece, sections, inputs)
+    return sections, inputs
