@@ -30,6 +30,7 @@ include("${CMAKE_CURRENT_SOURCE_DIR}/cmake/wheel_python_includes.cmake")
 
 set(msg_files
   "msg/ActuatorCommand.msg"
+  "msg/ActuatorControls.msg"
   "msg/AutopilotStatus.msg"
   "msg/PilotSetpoint.msg"
 )

@@ -25,6 +25,13 @@ TOPIC_DIAGNOSTICS = "/diagnostics"
 TOPIC_TF = "/tf"
 TOPIC_TF_STATIC = "/tf_static"
 
+#: Wingbeat-resolved robots (the four-bar): the state at each wingbeat's start (the
+#: Poincaré section, nav_msgs/Odometry) and the robot-neutral actuator command
+#: (flapping_sil/ActuatorControls) a once-per-wingbeat controller answers it with.
+TOPIC_SECTION_STATE = "/section_state"
+TOPIC_ACTUATOR_CONTROLS = "/actuator_controls"
+WINGBEAT_TOPICS = (TOPIC_SECTION_STATE, TOPIC_ACTUATOR_CONTROLS)
+
 #: Global topics every robot of a domain publishes on (a robot's recorder gets the others' too).
 SHARED_TOPICS = (TOPIC_DIAGNOSTICS, TOPIC_TF, TOPIC_TF_STATIC)
 #: Topics each robot has under its own namespace.
@@ -45,12 +52,12 @@ TOPIC_RECORDER_PROGRESS = "/recorder/progress"
 
 def relative(topic: str) -> str:
     """The name a node uses for ``topic``: relative for a robot topic, as is for a global one."""
-    return topic.lstrip("/") if topic in ROBOT_TOPICS else topic
+    return topic.lstrip("/") if topic in ROBOT_TOPICS or topic in WINGBEAT_TOPICS else topic
 
 
 def in_namespace(topic: str, namespace: str) -> str:
     """Where ``topic`` of a robot in ``namespace`` resolves (global topics do not move)."""
-    if topic not in ROBOT_TOPICS:
+    if topic not in ROBOT_TOPICS and topic not in WINGBEAT_TOPICS:
         return topic
     return f"/{namespace.strip('/')}{topic}" if namespace.strip("/") else topic
 
@@ -174,10 +181,10 @@ DIAGNOSTICS_QOS = TopicQos("reliable", "transient_local", 10,
                            "a monitor that matches late still gets the last reports (a start-up failure)")
 
 TOPIC_QOS: dict[str, dict[str, TopicQos]] = {
-    "lockstep": {**{t: _LOCKSTEP for t in (TOPIC_CLOCK, *ROBOT_TOPICS, TOPIC_SIM_TICK)},
+    "lockstep": {**{t: _LOCKSTEP for t in (TOPIC_CLOCK, *ROBOT_TOPICS, *WINGBEAT_TOPICS, TOPIC_SIM_TICK)},
                  TOPIC_DIAGNOSTICS: DIAGNOSTICS_QOS},
     # (a multi-robot simulation, the one user of /sim/tick, runs in lockstep only)
-    "realtime": {**{t: _REALTIME_LINK for t in (TOPIC_CLOCK, *ROBOT_TOPICS, TOPIC_SIM_TICK)},
+    "realtime": {**{t: _REALTIME_LINK for t in (TOPIC_CLOCK, *ROBOT_TOPICS, *WINGBEAT_TOPICS, TOPIC_SIM_TICK)},
                  TOPIC_MOCAP: _REALTIME_LOSSY, TOPIC_DIAGNOSTICS: DIAGNOSTICS_QOS},
 }
 

@@ -16,6 +16,7 @@ from flapping_sil.engine.batch import EngineSettings, simulate
 from flapping_sil.engine.scenario import build_runs, load_scenario
 from flapping_sil.models.nimble import NimblePlant, hover_state
 from flapping_sil.sensors.mocap import MOCAP_OUT_QW, MOCAP_OUT_QY
+from flapping_sil.engine.fourbar_scenario import scenario_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "config" / "scenarios"
@@ -147,7 +148,7 @@ def test_open_loop_segments_command_the_dihedral():
 
 
 def test_every_shipped_scenario_loads_and_expands():
-    files = sorted(SCENARIOS.glob("*.yaml"))
+    files = [p for p in sorted(SCENARIOS.glob("*.yaml")) if scenario_robot(p) == "nimble"]
     assert len(files) >= 9
     for path in files:
         scenario = load_scenario(path)

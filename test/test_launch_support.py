@@ -10,6 +10,7 @@ import pytest
 
 from flapping_sil.cli import launch_support as support
 from flapping_sil.cli.launch_support import LaunchArgumentError
+from flapping_sil.engine.fourbar_scenario import scenario_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "config" / "scenarios"
@@ -105,7 +106,7 @@ def test_an_unknown_mode(tmp_path):
 def test_an_unknown_scenario_name_lists_the_shipped_ones(tmp_path):
     message = refused(tmp_path, scenario="step_31")
     assert message.startswith("sil.launch.py: scenario:=step_31: no shipped scenario of that name and no such file")
-    shipped = sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
+    shipped = sorted(p.stem for p in SCENARIOS.glob("*.yaml") if scenario_robot(p) == "nimble")
     assert message.endswith("shipped: " + ", ".join(shipped))
     assert "step_30_nominal" in shipped
 

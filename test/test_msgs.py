@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-TYPES = ("ActuatorCommand", "PilotSetpoint", "AutopilotStatus")
+TYPES = ("ActuatorCommand", "PilotSetpoint", "AutopilotStatus", "ActuatorControls")
 RIHS01 = re.compile(r"^RIHS01_[0-9a-f]{64}$")
 TIMEOUT_S = 30.0  # discovery takes 1-3 s here; generous for a loaded 2-core CI machine
 
@@ -62,7 +62,10 @@ def _filled(msgs):
                               accel_ref=-3.25, pitch_measured=0.39, rate_measured=1.4,
                               command_raw=0.3, command_filtered=0.28, saturated=True,
                               attitude_source="estimator")
-    return cmd, sp, st
+    controls = msgs.ActuatorControls(tick=3, controls=[0.0143, 0.0151, 1e-300, -0.0],
+                                     names=["t_R1", "t_R2", "t_R3", "t_R4"])
+    controls.header.frame_id = "base_link"
+    return cmd, sp, st, controls
 
 
 def test_types_import_from_flapping_sil_msg_next_to_our_modules():

@@ -20,6 +20,7 @@ from flapping_sil.engine.batch import simulate
 from flapping_sil.engine.scenario import RepeatSpec, build_runs, load_scenario
 from flapping_sil.models import nimble
 from flapping_sil.paths import config_dir
+from flapping_sil.engine.fourbar_scenario import scenario_robot
 
 SCENARIOS = config_dir() / "scenarios"
 
@@ -59,7 +60,7 @@ def test_scenario_files_state_their_variation():
 
     keys = {"count", "seed", "initial_pitch_std_deg", "initial_rate_std_deg_s", "initial_speed_std",
             "setpoint_delay_std_s"}
-    for path in sorted(SCENARIOS.glob("*.yaml")):
+    for path in [p for p in sorted(SCENARIOS.glob("*.yaml")) if scenario_robot(p) == "nimble"]:
         written = yaml.safe_load(path.read_text())["repeats"]
         assert set(written) == keys, path.name    # stated in the file, not left to defaults
         rep = load_scenario(path).repeats

@@ -29,6 +29,7 @@ from scipy.optimize import minimize
 from flapping_sil.analysis import periodic
 from flapping_sil.analysis.fourbar_trim import HoverOrbit
 from flapping_sil.autopilot.fourbar_regulator import COORDINATES, FourBarGains, section_coordinates
+from flapping_sil.config import param
 from flapping_sil.models import fourbar as fb
 
 __all__ = ["Design", "DesignError", "RegulatorWeights", "design_regulator", "linearised_map", "lqr"]
@@ -47,15 +48,15 @@ class RegulatorWeights:
     the period, that costs one unit; ``decades``: how far Eq. (5)'s search may scale
     each state group's weight (0: plain LQR on these weights)."""
 
-    position: float = 0.01          # m
-    attitude: float = 0.1           # rad
-    velocity: float = 0.1           # m/s
-    rate: float = 1.0               # rad/s
-    input: float = 0.05             # × T
-    decades: float = 1.0
+    position: float = param(0.01, unit="m", lo=0.0, lo_open=True, hi=10.0)
+    attitude: float = param(0.1, unit="rad", lo=0.0, lo_open=True, hi=10.0)
+    velocity: float = param(0.1, unit="m/s", lo=0.0, lo_open=True, hi=100.0)
+    rate: float = param(1.0, unit="rad/s", lo=0.0, lo_open=True, hi=1000.0)
+    input: float = param(0.05, unit="T", lo=0.0, lo_open=True, hi=1.0, doc="each duration, as a share of T")
+    decades: float = param(1.0, lo=0.0, hi=4.0, doc="how far Eq. (5)'s search may scale each state group's weight")
     # the feasible command: each duration within these shares of its trim value
-    input_low: float = 0.25
-    input_high: float = 1.75
+    input_low: float = param(0.25, lo=0.0, lo_open=True, hi=1.0)
+    input_high: float = param(1.75, lo=1.0, hi=10.0)
 
 
 @dataclass(frozen=True)

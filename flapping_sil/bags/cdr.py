@@ -17,7 +17,7 @@ from rosbags.typesys.store import Typestore
 
 from flapping_sil.bags.schemas import UnknownType, definition_file
 
-PROJECT_TYPES = ("flapping_sil/msg/ActuatorCommand", "flapping_sil/msg/AutopilotStatus",
+PROJECT_TYPES = ("flapping_sil/msg/ActuatorCommand", "flapping_sil/msg/ActuatorControls", "flapping_sil/msg/AutopilotStatus",
                  "flapping_sil/msg/PilotSetpoint")
 _PRIMITIVE_DEFAULTS = {"string": "", "wstring": "", "bool": False, "float32": 0.0, "float64": 0.0}
 
@@ -77,8 +77,11 @@ def new(type_name: str, **fields: Any) -> Any:
 
 
 def serialize(msg: Any) -> bytes:
-    """CDR bytes of a message made by :func:`new`."""
-    return bytes(typestore().serialize_cdr(msg, msg.__msgtype__))
+    """CDR bytes of a message made by :func:`new`, padded as rclpy's (Fast CDR) to a whole
+    number of 4-byte words: a message ending in a string or byte field otherwise comes out
+    up to 3 bytes shorter than the same message published by a node."""
+    data = bytes(typestore().serialize_cdr(msg, msg.__msgtype__))
+    return data + bytes(-len(data) % 4)
 
 
 def deserialize(data: bytes, type_name: str) -> Any:

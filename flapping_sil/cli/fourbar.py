@@ -76,3 +76,61 @@ def hover(out: Path, params: Path | None, cases: Sequence[str], wingbeats: int, 
                   out / f"recovery_{shown[0]}.png")
     print(f"wrote {out / 'fourbar_gains.npz'}, {table}, {out / 'limit_cycle.png'}, {out / f'recovery_{shown[0]}.png'}")
     return 0
+
+
+def _report(label: str, run, flight) -> str:
+    from flapping_sil.analysis.fourbar_recovery import recovery
+
+    g = run.design.gains
+    r = recovery(flight, run.orbit, g.u_min, g.u_max)
+    settled = "not settled" if r.settled_wingbeat is None else f"settled after {r.settled_wingbeat} wingbeats"
+    return (f"{label}: {len(flight.inputs)} wingbeats, {settled}, largest period change "
+            f"{100 * r.max_period_change:.2f} %, final attitude error {math.degrees(r.final_attitude_error):.4f} deg, "
+            f"position error {1e3 * r.final_position_error:.3f} mm" + (", durations saturated" if r.saturated else ""))
+
+
+def simulate_scenario(path: Path, out: Path | None, bags: Path | None) -> int:
+    """``flapping-sil simulate`` of a four-bar scenario: the batch loop, its §6 metrics, the
+    sections and commands as CSV, and with ``bags`` the flight as the graph records it."""
+    from flapping_sil.engine.fourbar_scenario import load_fourbar_run
+
+    run = load_fourbar_run(path)
+    out = Path("out") / run.name if out is None else out
+    out.mkdir(parents=True, exist_ok=True)
+    flight = fly_regulated(run.model, run.design.gains, run.start, run.wingbeats, run.orbit.steps_per_piece)
+    header = "time," + ",".join(fb.STATE_NAMES[:13])
+    np.savetxt(out / "sections.csv", np.column_stack([flight.section_times, flight.sections[:, :13]]),
+               delimiter=",", header=header, comments="")
+    np.savetxt(out / "durations.csv", flight.inputs, delimiter=",", header=",".join(fb.INPUT_NAMES), comments="")
+    print(f"{run.name}: hover at {run.orbit.frequency:.3f} Hz, start: {run.perturbation.kind} {run.perturbation.size:g}")
+    print(_report("batch", run, flight))
+    written = [out / "sections.csv", out / "durations.csv"]
+    if bags is not None:
+        from flapping_sil.bags.fourbar import compare_flights, export_flight
+
+        exported = export_flight(run, bags / run.name)
+        same = compare_flights(flight, exported)
+        print(f"bag {bags / run.name}: the graph's parts flew it {'bit for bit alike' if same.identical else 'differently'}")
+        written.append(bags / run.name)
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def compare_bag(bag: Path, scenario: Path, namespace: str) -> int:
+    """``flapping-sil fourbar-compare``: a recorded four-bar flight against its scenario
+    flown in the batch loop; exit 1 when they differ."""
+    from flapping_sil.bags.fourbar import compare_flights, read_flight
+    from flapping_sil.engine.fourbar_scenario import load_fourbar_run
+
+    run = load_fourbar_run(scenario)
+    recorded = read_flight(bag, namespace)
+    batch = fly_regulated(run.model, run.design.gains, run.start, run.wingbeats, run.orbit.steps_per_piece)
+    diff = compare_flights(recorded, batch)
+    print(_report("recorded", run, recorded))
+    print(_report("batch", run, batch))
+    print(f"{diff.wingbeats} wingbeats compared: largest state difference {diff.max_state_difference:.3g}, "
+          f"largest duration difference {diff.max_input_difference:.3g} s: "
+          + ("identical, bit for bit" if diff.identical else "they differ"))
+    if len(recorded.inputs) != run.wingbeats:
+        print(f"the bag holds {len(recorded.inputs)} of the scenario's {run.wingbeats} wingbeats")
+    return 0 if diff.identical and len(recorded.inputs) == run.wingbeats else 1

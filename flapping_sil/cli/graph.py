@@ -135,6 +135,44 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
     return _supervise(commands, log, grace_s, keep_flying_unrecorded)
 
 
+#: The four-bar robot's graph (docs/fourbar.md): plant first (the run ends with it).
+FOURBAR_NODES = (("plant", "flapping_sil.nodes.fourbar_plant_node"),
+                 ("controller", "flapping_sil.nodes.fourbar_controller_node"))
+#: What a four-bar graph's logger records (relative: they move with the namespace).
+FOURBAR_RECORDED = ("clock", "imu", "ground_truth", "section_state", "actuator_controls")
+
+
+def run_fourbar_graph(scenario: Path, node_params: dict[str, list[str]] | None = None, controller: str | None = None,
+                      bag: Path | None = None, grace_s: float = 10.0, log=sys.stdout, namespace: str = "/",
+                      keep_flying_unrecorded: bool = False) -> int:
+    """Fly a four-bar scenario through its node graph (plant, once-per-wingbeat controller,
+    with ``bag`` a logger); the exit rules of :func:`run_graph`. ``controller`` replaces the
+    controller node by another module (same topics: section_state in, actuator_controls out)."""
+    unknown = set(node_params or {}) - {"plant", "controller", "logger"}
+    if unknown:
+        raise ValueError(f"--param for node {sorted(unknown)[0]!r}: a four-bar graph has plant, controller and logger")
+    ns_args = namespace_args(namespace)
+    node_params = dict(node_params or {})
+    nodes = [(n, controller if n == "controller" and controller else m) for n, m in FOURBAR_NODES]
+    commands = []
+    if bag is not None:
+        logger_params = ["-p", f"bag:={Path(bag).resolve()}", "-p", f"topics:=[{','.join(FOURBAR_RECORDED)}]"]
+        for assignment in node_params.get("logger", []):
+            logger_params += ["-p", assignment]
+        commands.append(("logger", [sys.executable, "-m", "flapping_sil.nodes.logger_node", "--ros-args", *ns_args,
+                                    *logger_params], "logger", False))
+        for name in ("plant", "controller"):
+            node_params[name] = ["wait_for_nodes:=[logger]", *node_params.get(name, [])] if name == "plant" \
+                else node_params.get(name, [])
+    for name, module in nodes:
+        extra = [*ns_args, "-p", f"scenario:={scenario.resolve()}"]
+        for assignment in node_params.get(name, []):
+            extra += ["-p", assignment]
+        commands.insert(0 if name == "plant" else len(commands),
+                        (name, [sys.executable, "-m", module, "--ros-args", *extra], name if name == "plant" else "", True))
+    return _supervise(commands, log, grace_s, keep_flying_unrecorded)
+
+
 def run_simulation(robots: Sequence[Robot], node_params: dict[str, list[str]] | None = None, controller: str | None = None,
                    params_file: Path | None = None, bag: Path | None = None, grace_s: float = 10.0,
                    log=sys.stdout, keep_flying_unrecorded: bool = False) -> int:

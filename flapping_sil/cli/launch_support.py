@@ -24,7 +24,8 @@ from flapping_sil.topics import MODES  # the graph's modes, set on every node
 #: The launch file's arguments, in the order ``--show-args`` lists them.
 ARGUMENTS = ("scenario", "run", "mode", "controller", "namespace", "bag", "params_file")
 #: The graph's other roles: executables of the package that are no controller.
-NOT_CONTROLLERS = frozenset({"plant", "mocap", "pilot", "logger", "replay", "flapping-sil"})
+NOT_CONTROLLERS = frozenset({"plant", "mocap", "pilot", "logger", "replay", "flapping-sil", "clock",
+                             "fourbar_plant", "fourbar_controller"})
 #: The nodes of a graph, the plant first (the run is the plant's); the controller runs as "autopilot".
 GRAPH_NODES = ("plant", "mocap", "pilot", "autopilot")
 
@@ -38,8 +39,8 @@ class GraphFailure(RuntimeError):
 class LaunchArgumentError(ValueError):
     """A launch argument the graph cannot run with; the message is the one line to print."""
 
-    def __init__(self, argument: str, value: str, problem: str) -> None:
-        super().__init__(f"sil.launch.py: {argument}:={value}: {problem}")
+    def __init__(self, argument: str, value: str, problem: str, launch_file: str = "sil.launch.py") -> None:
+        super().__init__(f"{launch_file}: {argument}:={value}: {problem}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,32 +80,46 @@ def package_executables(directory: Path) -> list[str]:
     return sorted(p.name for p in directory.iterdir() if p.is_file() and os.access(p, os.X_OK))
 
 
-def shipped_scenarios(scenarios_dir: Path) -> list[str]:
-    """Names of the scenarios in ``scenarios_dir`` (file names without .yaml), sorted."""
+def shipped_scenarios(scenarios_dir: Path, robot: str = "nimble") -> list[str]:
+    """Names of ``robot``'s scenarios in ``scenarios_dir`` (file names without .yaml), sorted."""
     if not scenarios_dir.is_dir():
         return []
-    return sorted(p.stem for p in scenarios_dir.iterdir() if p.suffix in _SCENARIO_SUFFIXES and p.is_file())
+    from flapping_sil.config import ConfigError
+    from flapping_sil.engine.fourbar_scenario import scenario_robot
+
+    def robot_of(path: Path) -> str | None:
+        try:
+            return scenario_robot(path)
+        except ConfigError:
+            return None                      # a broken file is nobody's
+
+    return sorted(p.stem for p in scenarios_dir.iterdir()
+                  if p.suffix in _SCENARIO_SUFFIXES and p.is_file() and robot_of(p) == robot)
 
 
-def resolve_scenario(value: str, scenarios_dir: Path, cwd: Path) -> Path:
+def resolve_scenario(value: str, scenarios_dir: Path, cwd: Path, robot: str = "nimble",
+                     launch_file: str = "sil.launch.py") -> Path:
     """``scenario:=``: a shipped scenario's name (``step_30_nominal``, ``.yaml`` optional) or
     a path to a YAML file (absolute or relative to ``cwd``); a file of that name in ``cwd``
-    comes first. Returns an absolute path."""
+    comes first. Returns an absolute path. Errors list ``robot``'s shipped scenarios."""
+    def error(problem: str) -> LaunchArgumentError:
+        return LaunchArgumentError("scenario", value, problem, launch_file)
+
     if not value.strip():
-        raise LaunchArgumentError("scenario", value, "empty: give a shipped scenario's name or a path to a YAML file")
+        raise error("empty: give a shipped scenario's name or a path to a YAML file")
     path = Path(value).expanduser()
     path = path if path.is_absolute() else cwd / path
     if path.is_file():
         return path.resolve()
-    shipped = shipped_scenarios(scenarios_dir)
+    shipped = shipped_scenarios(scenarios_dir, robot)
     name = value[:-len(Path(value).suffix)] if Path(value).suffix in _SCENARIO_SUFFIXES else value
     if "/" not in value and name in shipped:
         return next(scenarios_dir / f"{name}{s}" for s in _SCENARIO_SUFFIXES
                     if (scenarios_dir / f"{name}{s}").is_file()).resolve()
     if "/" in value:
-        raise LaunchArgumentError("scenario", value, f"file not found ({path})")
+        raise error(f"file not found ({path})")
     listing = ", ".join(shipped) if shipped else f"none found in {scenarios_dir}"
-    raise LaunchArgumentError("scenario", value, f"no shipped scenario of that name and no such file; shipped: {listing}")
+    raise error(f"no shipped scenario of that name and no such file; shipped: {listing}")
 
 
 def parse_run(value: str) -> int:

@@ -12,6 +12,7 @@ over runs, with the same kernels in the same order: each run equals
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
@@ -22,10 +23,16 @@ from flapping_sil.autopilot.fourbar_regulator import (
 )
 from flapping_sil.models import fourbar as fb
 from flapping_sil.models.integrators import new_work
+from flapping_sil.models.plant import OUT_FLAP_FREQ, OUT_FLAP_PHASE, OUT_FORCE_X, OUT_FORCE_Z, OUT_RATE_P, OUT_RATE_R
 
-__all__ = ["RegulatedFlight", "fly_regulated", "fly_regulated_batch"]
+if TYPE_CHECKING:
+    from flapping_sil.engine.fourbar_scenario import FourBarRun
+
+__all__ = ["FourBarPlantSide", "RegulatedFlight", "WingbeatSamples", "fly_parts", "fly_regulated", "fly_regulated_batch"]
 
 FloatArray = NDArray[np.float64]
+_RATES = slice(OUT_RATE_P, OUT_RATE_R + 1)
+_FORCE = slice(OUT_FORCE_X, OUT_FORCE_Z + 1)
 
 
 @dataclass(frozen=True)
@@ -110,3 +117,85 @@ def fly_regulated_batch(model: fb.FourBarModel, gains: FourBarGains, x0: FloatAr
     _batch(x, plant.params, g.u_star, g.x_star, g.attitude_star, g.gain, g.u_min, g.u_max, g.min_segment,
            wingbeats, steps_per_piece, sections, inputs)
     return sections, inputs
+
+
+@dataclass(frozen=True)
+class WingbeatSamples:
+    """What the plant measures through one wingbeat: at each IMU sample (after the start),
+    its time, the plant's outputs and the IMU's (gyro, accel)."""
+
+    time: FloatArray         # (n,) s since the flight's start
+    states: FloatArray       # (n, n_state)
+    outputs: FloatArray      # (n, n_output)
+    imu: FloatArray          # (n, 6)
+
+
+class FourBarPlantSide:
+    """The four-bar plant node's numerics: the state at each section, and one wingbeat at
+    a time under the durations the controller sent, measured by the IMU as it goes. The
+    wingbeat is :func:`flapping_sil.models.fourbar.fourbar_wingbeat`, as in the loops
+    above, so a graph flies the batch loop's numbers."""
+
+    def __init__(self, run: "FourBarRun") -> None:
+        from flapping_sil.sensors.imu import ImuStream
+        from flapping_sil.sensors.rng import NormalStream
+
+        self.plant = fb.FourBarPlant(run.model)
+        self.steps = run.orbit.steps_per_piece
+        if self.steps % run.imu_samples_per_piece:
+            raise ValueError(f"{run.imu_samples_per_piece} IMU samples per piece do not divide the "
+                             f"{self.steps} integration steps of a piece")
+        self.every = self.steps // run.imu_samples_per_piece
+        self.imu = ImuStream(run.imu, NormalStream(run.imu_seed))
+        self.x = np.array(run.start, dtype=float)
+        self.k = 0
+        self.time = 0.0
+        self._work = new_work(fb.N_STATE)
+        self._y = np.empty(self.plant.n_output)
+        self._rows = np.empty((6 * self.steps, fb.N_STATE))
+
+    def fly(self, u: FloatArray) -> WingbeatSamples:
+        """Fly wingbeat k with the durations ``u`` (checked: a wingbeat the model can fly)."""
+        u = fb.check_control(u)
+        edges = fb.piece_edges(u)
+        fb.fourbar_wingbeat(self.x, u, self.plant.params, self.steps, self._work, self._y, True, self._rows)
+        pick = np.arange(self.every - 1, 6 * self.steps, self.every)
+        piece = pick // self.steps
+        keep = edges[piece + 1] > edges[piece]         # a piece of zero length has no samples
+        pick, piece = pick[keep], piece[keep]
+        within = (pick % self.steps + 1) / self.steps
+        t_local = edges[piece] + within * (edges[piece + 1] - edges[piece])
+        states = self._rows[pick].copy()
+        period = float(np.sum(u[:4]))
+        outputs = np.empty((len(pick), self.plant.n_output))
+        xdot = np.empty(fb.N_STATE)
+        imu = np.empty((len(pick), 6))
+        previous = 0.0
+        for i, row in enumerate(states):
+            probe = row.copy()
+            probe[fb.S_PHASE] = 2.0 * np.pi * t_local[i] / period
+            fb.fourbar_evaluate(probe, u, self.plant.params, xdot, outputs[i])
+            y = outputs[i]
+            imu[i] = self.imu.sample(y[_RATES], y[_FORCE], y[OUT_FLAP_FREQ], y[OUT_FLAP_PHASE], t_local[i] - previous)
+            previous = t_local[i]
+        samples = WingbeatSamples(self.time + t_local, states, outputs, imu)
+        self.time += period
+        self.k += 1
+        return samples
+
+
+def fly_parts(run: "FourBarRun") -> RegulatedFlight:
+    """The node graph's parts — plant side and regulator — called in order in one process
+    (what the graph does across processes); equals :func:`fly_regulated` bit for bit."""
+    from flapping_sil.autopilot.fourbar_regulator import OncePerWingbeatRegulator, section_coordinates
+
+    plant = FourBarPlantSide(run)
+    regulator = OncePerWingbeatRegulator(run.design.gains)
+    sections = [plant.x.copy()]
+    inputs = []
+    for _ in range(run.wingbeats):
+        u = regulator.step(section_coordinates(plant.x, run.design.gains.attitude_star))
+        inputs.append(u)
+        plant.fly(u)
+        sections.append(plant.x.copy())
+    return RegulatedFlight(np.array(sections), np.array(inputs), None)

@@ -90,6 +90,11 @@ def load_scenario(path: str | Path) -> Scenario:
     src = str(path)
     data = load_yaml(path)
     here = path.parent
+    if data.get("robot", "nimble") != "nimble":
+        robot = data.get("robot")
+        raise ConfigError(src, "robot", f"this is a {robot!r} scenario, not the Nimble's: fly it with flapping-sil "
+                                        f"simulate or run (they read its robot) or ros2 launch flapping_sil {robot}.launch.py")
+    data.pop("robot", None)
     unknown = set(data) - TOP_KEYS
     if unknown:
         raise ConfigError(src, sorted(unknown)[0], f"unknown key (known keys: {', '.join(sorted(TOP_KEYS))})")

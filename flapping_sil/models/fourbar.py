@@ -62,8 +62,8 @@ from flapping_sil.models.rigid_body import body_kinematics, body_outputs, unit_a
 from flapping_sil.paths import config_dir
 
 __all__ = ["FourBarModel", "FourBarParams", "FourBarPlant", "INPUT_NAMES", "STATE_NAMES", "default_model",
-           "fourbar_evaluate", "fly_wingbeat", "hover_state", "load_model", "symmetric_control",
-           "wingbeat_history"]
+           "check_control", "fourbar_evaluate", "fly_wingbeat", "hover_state", "load_model", "piece_edges",
+           "symmetric_control", "wingbeat_history"]
 
 FloatArray = NDArray[np.float64]
 
@@ -433,7 +433,7 @@ def FourBarPlant(model: FourBarModel | None = None, aerodynamics: bool = True) -
 def fly_wingbeat(plant: Plant, x0: ArrayLike, u: ArrayLike, steps_per_piece: int) -> FloatArray:
     """The state one wingbeat after ``x0`` (its drive phase taken as 0) under the control
     vector ``u`` (:func:`fourbar_wingbeat`)."""
-    u = _check_control(u)
+    u = check_control(u)
     x = np.array(x0, dtype=float)
     fourbar_wingbeat(x, u, plant.params, int(steps_per_piece), new_work(N_STATE), np.empty(plant.n_output),
                      False, np.empty((0, N_STATE)))
@@ -444,7 +444,7 @@ def wingbeat_history(plant: Plant, x0: ArrayLike, u: ArrayLike, steps_per_piece:
                      ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(times, states, outputs) through one wingbeat from ``x0``: the start and the state
     after every step of :func:`fourbar_wingbeat` (the outputs at each, for the figures)."""
-    u = _check_control(u)
+    u = check_control(u)
     x = np.array(x0, dtype=float)
     x[S_PHASE] = 0.0
     n = 6 * int(steps_per_piece)
@@ -452,9 +452,7 @@ def wingbeat_history(plant: Plant, x0: ArrayLike, u: ArrayLike, steps_per_piece:
     states[0] = x
     fourbar_wingbeat(x, u, plant.params, int(steps_per_piece), new_work(N_STATE), np.empty(plant.n_output),
                      True, states[1:])
-    down = u[0] + u[1]
-    edges = np.array([0.0, min(u[0], u[4]), max(u[0], u[4]), down, down + min(u[2], u[5]), down + max(u[2], u[5]),
-                      down + u[2] + u[3]])
+    edges = piece_edges(u)
     times = np.concatenate([[0.0]] + [np.linspace(edges[k], edges[k + 1], int(steps_per_piece) + 1)[1:]
                                       for k in range(6)])
     # the phase of every state but the last, for the outputs (the last is the next wingbeat's start)
@@ -467,7 +465,17 @@ def wingbeat_history(plant: Plant, x0: ArrayLike, u: ArrayLike, steps_per_piece:
     return times, states, outputs
 
 
-def _check_control(u: ArrayLike) -> FloatArray:
+def piece_edges(u: FloatArray) -> FloatArray:
+    """The seven times [s] that cut a wingbeat of durations ``u`` into the six pieces
+    :func:`fourbar_wingbeat` integrates (its ``edges``)."""
+    down = u[0] + u[1]
+    return np.array([0.0, min(u[0], u[4]), max(u[0], u[4]), down, down + min(u[2], u[5]), down + max(u[2], u[5]),
+                     down + u[2] + u[3]])
+
+
+def check_control(u: ArrayLike) -> FloatArray:
+    """``u`` as a float array if it is a wingbeat the model can fly (six positive
+    durations whose derived t_L2, t_L4 are positive), else ValueError saying what is asked."""
     u = np.ascontiguousarray(u, dtype=float)
     ok = u.shape == (6,) and bool(np.all(np.isfinite(u))) and bool(np.all(u > 0.0))
     if not ok or u[0] + u[1] - u[4] <= 0.0 or u[2] + u[3] - u[5] <= 0.0:

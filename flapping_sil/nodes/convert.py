@@ -62,6 +62,30 @@ def ground_truth_message(y: np.ndarray, stamp, frames: Frames = ROOT_FRAMES) -> 
     return msg
 
 
+def body_state_message(x: np.ndarray, stamp, frames: Frames = ROOT_FRAMES) -> Odometry:
+    """A 6-DOF body state (flapping_sil.models.rigid_body layout: position, qw..qz, body
+    velocity, body rate) as Odometry: pose in odom, twist in base_link (REP-105)."""
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frames.odom
+    msg.child_frame_id = frames.base_link
+    p = msg.pose.pose.position
+    p.x, p.y, p.z = float(x[0]), float(x[1]), float(x[2])
+    q = msg.pose.pose.orientation
+    q.w, q.x, q.y, q.z = float(x[3]), float(x[4]), float(x[5]), float(x[6])
+    v, w = msg.twist.twist.linear, msg.twist.twist.angular
+    v.x, v.y, v.z = float(x[7]), float(x[8]), float(x[9])
+    w.x, w.y, w.z = float(x[10]), float(x[11]), float(x[12])
+    return msg
+
+
+def body_state(msg: Odometry) -> np.ndarray:
+    """The 13 body states of an Odometry (:func:`body_state_message`'s inverse, bit for bit)."""
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    v, w = msg.twist.twist.linear, msg.twist.twist.angular
+    return np.array([p.x, p.y, p.z, q.w, q.x, q.y, q.z, v.x, v.y, v.z, w.x, w.y, w.z])
+
+
 def tf_message(y: np.ndarray, stamp, frames: Frames = ROOT_FRAMES) -> TFMessage:
     """/tf: odom → base_link, the ground-truth pose (the same numbers as /ground_truth)."""
     t = TransformStamped()

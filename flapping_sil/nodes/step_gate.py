@@ -95,9 +95,15 @@ class RecorderGate(StepGate):
                                             PROGRESS_QOS)
         self.topic = self.sub.topic_name
 
-    def allows(self, k: int) -> bool:
+    def due_ns(self, k: int) -> int | None:
+        """The sim time [ns] the recorder must have reached before the step past tick k;
+        None: nothing is due yet."""
         due = k + 1 - self.lag
-        if due < 0 or self.floor >= tick_ns(due, self.dt):
+        return None if due < 0 else tick_ns(due, self.dt)
+
+    def allows(self, k: int) -> bool:
+        due = self.due_ns(k)
+        if due is None or self.floor >= due:
             return True
         # behind, as far as we know: ask the graph who records (a recorder that left holds
         # nobody back); with none, ask again only now and then (a graph query costs a message's time)
@@ -107,7 +113,7 @@ class RecorderGate(StepGate):
         self.asked = now
         self.writers = self._recorders()
         self._update_floor()
-        return not self.writers or self.floor >= tick_ns(due, self.dt)
+        return not self.writers or self.floor >= due
 
     def _recorders(self) -> set[bytes]:
         return {bytes(i.endpoint_gid) for i in self.node.get_publishers_info_by_topic(self.topic)}
