@@ -16,7 +16,7 @@ from flapping_sil.engine.batch import EngineSettings, simulate
 from flapping_sil.engine.scenario import build_runs, load_scenario
 from flapping_sil.models.nimble import NimblePlant, hover_state
 from flapping_sil.sensors.mocap import MOCAP_OUT_QW, MOCAP_OUT_QY
-from flapping_sil.engine.fourbar_scenario import scenario_robot
+from flapping_sil.engine.wingbeat_run import scenario_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "config" / "scenarios"

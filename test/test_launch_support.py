@@ -10,7 +10,7 @@ import pytest
 
 from flapping_sil.cli import launch_support as support
 from flapping_sil.cli.launch_support import LaunchArgumentError
-from flapping_sil.engine.fourbar_scenario import scenario_robot
+from flapping_sil.engine.wingbeat_run import scenario_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "config" / "scenarios"

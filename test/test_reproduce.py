@@ -20,7 +20,7 @@ from flapping_sil.engine.batch import simulate
 from flapping_sil.engine.scenario import RepeatSpec, build_runs, load_scenario
 from flapping_sil.models import nimble
 from flapping_sil.paths import config_dir
-from flapping_sil.engine.fourbar_scenario import scenario_robot
+from flapping_sil.engine.wingbeat_run import scenario_robot
 
 SCENARIOS = config_dir() / "scenarios"
 

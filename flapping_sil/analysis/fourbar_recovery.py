@@ -19,49 +19,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flapping_sil.analysis.fourbar_trim import HoverOrbit
+from flapping_sil.analysis.perturbations import PERTURBATIONS, perturb
 from flapping_sil.autopilot.fourbar_regulator import FourBarGains
 from flapping_sil.engine.fourbar_loop import RegulatedFlight, fly_regulated_batch
-from flapping_sil.frames import quaternion_multiply, rotation_exp
+from flapping_sil.frames import quaternion_multiply
 from flapping_sil.models import fourbar as fb
 
 __all__ = ["Case", "PERTURBATIONS", "Recovery", "perturbed_start", "recovery", "recovery_forces", "sweep"]
 
 FloatArray = NDArray[np.float64]
 
-#: Named perturbations of the section state: (kind, axis); sizes in degrees (attitude),
-#: deg/s (rates) or m/s (velocities). Nose-down is positive pitch (FLU: about +y).
-PERTURBATIONS = {
-    "nose_down": ("attitude", 1),
-    "nose_up": ("attitude", -1),
-    "roll": ("attitude", 0),
-    "yaw": ("attitude", 2),
-    "pitch_rate": ("rate", 1),
-    "roll_rate": ("rate", 0),
-    "lateral_gust": ("velocity", 1),
-    "vertical_gust": ("velocity", 2),
-    "forward_gust": ("velocity", 0),
-}
-
-
 def perturbed_start(orbit: HoverOrbit, kind: str, size: float) -> FloatArray:
     """The limit cycle's section state with one perturbation (:data:`PERTURBATIONS`)."""
-    if kind not in PERTURBATIONS:
-        raise ValueError(f"unknown perturbation {kind!r}; known: {', '.join(PERTURBATIONS)}")
-    if not math.isfinite(size):
-        raise ValueError(f"perturbation size must be finite, got {size}")
-    what, axis = PERTURBATIONS[kind]
-    sign = -1.0 if axis < 0 else 1.0
-    axis = abs(axis)
-    x = orbit.state.copy()
-    if what == "attitude":
-        rot = np.zeros(3)
-        rot[axis] = sign * math.radians(size)
-        x[fb.S_QW:fb.S_QZ + 1] = quaternion_multiply(orbit.state[fb.S_QW:fb.S_QZ + 1], rotation_exp(rot))
-    elif what == "rate":
-        x[fb.S_P + axis] += sign * math.radians(size)
-    else:
-        x[fb.S_U + axis] += sign * size
-    return x
+    return perturb(orbit.state, fb.S_X, kind, size)
 
 
 @dataclass(frozen=True)

@@ -135,28 +135,29 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
     return _supervise(commands, log, grace_s, keep_flying_unrecorded)
 
 
-#: The four-bar robot's graph (docs/fourbar.md): plant first (the run ends with it).
-FOURBAR_NODES = (("plant", "flapping_sil.nodes.fourbar_plant_node"),
-                 ("controller", "flapping_sil.nodes.fourbar_controller_node"))
-#: What a four-bar graph's logger records (relative: they move with the namespace).
-FOURBAR_RECORDED = ("clock", "imu", "ground_truth", "section_state", "actuator_controls")
+#: A wingbeat-resolved robot's graph (four-bar, RoboBee): plant first (the run ends with it).
+WINGBEAT_NODES = (("plant", "flapping_sil.nodes.wingbeat_plant_node"),
+                  ("controller", "flapping_sil.nodes.wingbeat_controller_node"))
+#: What such a graph's logger records (relative: they move with the namespace).
+WINGBEAT_RECORDED = ("clock", "imu", "ground_truth", "section_state", "actuator_controls")
 
 
-def run_fourbar_graph(scenario: Path, node_params: dict[str, list[str]] | None = None, controller: str | None = None,
+def run_wingbeat_graph(scenario: Path, node_params: dict[str, list[str]] | None = None, controller: str | None = None,
                       bag: Path | None = None, grace_s: float = 10.0, log=sys.stdout, namespace: str = "/",
                       keep_flying_unrecorded: bool = False) -> int:
-    """Fly a four-bar scenario through its node graph (plant, once-per-wingbeat controller,
-    with ``bag`` a logger); the exit rules of :func:`run_graph`. ``controller`` replaces the
-    controller node by another module (same topics: section_state in, actuator_controls out)."""
+    """Fly a wingbeat-resolved robot's scenario through its node graph (plant,
+    once-per-wingbeat controller, with ``bag`` a logger); the exit rules of :func:`run_graph`.
+    ``controller`` replaces the controller node by another module (same topics:
+    section_state in, actuator_controls out)."""
     unknown = set(node_params or {}) - {"plant", "controller", "logger"}
     if unknown:
-        raise ValueError(f"--param for node {sorted(unknown)[0]!r}: a four-bar graph has plant, controller and logger")
+        raise ValueError(f"--param for node {sorted(unknown)[0]!r}: this graph has plant, controller and logger")
     ns_args = namespace_args(namespace)
     node_params = dict(node_params or {})
-    nodes = [(n, controller if n == "controller" and controller else m) for n, m in FOURBAR_NODES]
+    nodes = [(n, controller if n == "controller" and controller else m) for n, m in WINGBEAT_NODES]
     commands = []
     if bag is not None:
-        logger_params = ["-p", f"bag:={Path(bag).resolve()}", "-p", f"topics:=[{','.join(FOURBAR_RECORDED)}]"]
+        logger_params = ["-p", f"bag:={Path(bag).resolve()}", "-p", f"topics:=[{','.join(WINGBEAT_RECORDED)}]"]
         for assignment in node_params.get("logger", []):
             logger_params += ["-p", assignment]
         commands.append(("logger", [sys.executable, "-m", "flapping_sil.nodes.logger_node", "--ros-args", *ns_args,

@@ -25,7 +25,7 @@ from flapping_sil.topics import MODES  # the graph's modes, set on every node
 ARGUMENTS = ("scenario", "run", "mode", "controller", "namespace", "bag", "params_file")
 #: The graph's other roles: executables of the package that are no controller.
 NOT_CONTROLLERS = frozenset({"plant", "mocap", "pilot", "logger", "replay", "flapping-sil", "clock",
-                             "fourbar_plant", "fourbar_controller"})
+                             "wingbeat_plant", "wingbeat_controller"})
 #: The nodes of a graph, the plant first (the run is the plant's); the controller runs as "autopilot".
 GRAPH_NODES = ("plant", "mocap", "pilot", "autopilot")
 
@@ -85,7 +85,7 @@ def shipped_scenarios(scenarios_dir: Path, robot: str = "nimble") -> list[str]:
     if not scenarios_dir.is_dir():
         return []
     from flapping_sil.config import ConfigError
-    from flapping_sil.engine.fourbar_scenario import scenario_robot
+    from flapping_sil.engine.wingbeat_run import scenario_robot
 
     def robot_of(path: Path) -> str | None:
         try:

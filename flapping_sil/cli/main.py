@@ -56,10 +56,10 @@ def main(argv: list[str] | None = None) -> int:
     fbh.add_argument("--figure", default="nose_down=10", metavar="KIND=SIZE",
                      help="the recovery drawn like Figs. 8-9 (default nose_down=10)")
 
-    fbc = sub.add_parser("fourbar-compare", help="a recorded four-bar bag against its scenario flown in the batch "
-                                                 "loop: sections and commands, §6 metrics")
+    fbc = sub.add_parser("wingbeat-compare", help="a recorded bag of a wingbeat-resolved robot (four-bar, RoboBee) "
+                                                  "against its scenario flown in the batch loop: sections, commands, metrics")
     fbc.add_argument("bag", type=Path)
-    fbc.add_argument("--scenario", type=Path, required=True, help="the four-bar scenario the bag flew")
+    fbc.add_argument("--scenario", type=Path, required=True, help="the scenario the bag flew")
     fbc.add_argument("--namespace", default="/", help="the robot's namespace in the bag (default: the root)")
 
     graph = sub.add_parser("run", help="fly a scenario run through the ROS 2 node graph (separate processes)")
@@ -214,14 +214,14 @@ def main(argv: list[str] | None = None) -> int:
         except (ConfigError, ValueError, TrimError) as exc:
             print(f"flapping-sil fourbar-hover: {exc}", file=sys.stderr)
             return 2
-    if args.command == "fourbar-compare":
+    if args.command == "wingbeat-compare":
         from flapping_sil.bags.reader import BagError
-        from flapping_sil.cli.fourbar import compare_bag
+        from flapping_sil.cli.wingbeat import compare_bag
 
         try:
             return compare_bag(args.bag, args.scenario, args.namespace)
         except (ConfigError, BagError, ValueError) as exc:
-            print(f"flapping-sil fourbar-compare: {exc}", file=sys.stderr)
+            print(f"flapping-sil wingbeat-compare: {exc}", file=sys.stderr)
             return 2
     if args.command == "recover":
         from flapping_sil.bags.reader import BagError
@@ -307,16 +307,16 @@ def main(argv: list[str] | None = None) -> int:
         from flapping_sil.cli.simulation import RobotSpecError, parse_robots
 
         try:
-            from flapping_sil.engine.fourbar_scenario import ROBOT as FOURBAR, scenario_robot
+            from flapping_sil.engine.wingbeat_run import ROBOTS as WINGBEAT_ROBOTS, scenario_robot
 
-            if scenario_robot(args.scenario) == FOURBAR:
+            if scenario_robot(args.scenario) in WINGBEAT_ROBOTS:
                 if args.robot or args.run or args.mode == "realtime" or args.params_file:
-                    raise ValueError("a four-bar scenario flies one robot, one run, in lockstep: --robot, --run, "
-                                     "--mode realtime and --params-file do not apply")
-                from flapping_sil.cli.graph import run_fourbar_graph
+                    raise ValueError("a wingbeat robot's scenario flies one robot, one run, in lockstep: --robot, "
+                                     "--run, --mode realtime and --params-file do not apply")
+                from flapping_sil.cli.graph import run_wingbeat_graph
 
-                return run_fourbar_graph(args.scenario, params, controller=args.controller, bag=args.bag,
-                                         namespace=args.namespace, keep_flying_unrecorded=args.keep_flying_unrecorded)
+                return run_wingbeat_graph(args.scenario, params, controller=args.controller, bag=args.bag,
+                                          namespace=args.namespace, keep_flying_unrecorded=args.keep_flying_unrecorded)
             if args.robot:
                 if args.namespace != "/":
                     raise RobotSpecError("--namespace and --robot: each robot's namespace is its NAME; "
@@ -346,13 +346,13 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "stability-map":
             fly.stability(args.out, args.params, args.max_speed, args.max_kd, args.kp)
         else:
-            from flapping_sil.engine.fourbar_scenario import ROBOT as FOURBAR, scenario_robot
+            from flapping_sil.engine.wingbeat_run import ROBOTS as WINGBEAT_ROBOTS, scenario_robot
 
-            if scenario_robot(args.scenario) == FOURBAR:
+            if scenario_robot(args.scenario) in WINGBEAT_ROBOTS:
                 if args.repeats is not None or args.seed is not None:
-                    raise ConfigError(str(args.scenario), "robot", "a four-bar scenario is one deterministic run: "
-                                                                   "--repeats and --seed do not apply")
-                from flapping_sil.cli.fourbar import simulate_scenario
+                    raise ConfigError(str(args.scenario), "robot", "a wingbeat robot's scenario is one deterministic "
+                                                                   "run: --repeats and --seed do not apply")
+                from flapping_sil.cli.wingbeat import simulate_scenario
 
                 return simulate_scenario(args.scenario, args.out, args.bags)
             fly.fly_scenario(args.scenario, args.out, repeats=args.repeats, seed=args.seed, bags=args.bags)

@@ -22,13 +22,14 @@ from flapping_sil.autopilot.fourbar_regulator import (
     COORDINATES, FourBarGains, regulator_kernel, section_coordinates_kernel,
 )
 from flapping_sil.models import fourbar as fb
+from flapping_sil.engine.wingbeat_run import WingbeatFlight, WingbeatSamples
 from flapping_sil.models.integrators import new_work
 from flapping_sil.models.plant import OUT_FLAP_FREQ, OUT_FLAP_PHASE, OUT_FORCE_X, OUT_FORCE_Z, OUT_RATE_P, OUT_RATE_R
 
 if TYPE_CHECKING:
     from flapping_sil.engine.fourbar_scenario import FourBarRun
 
-__all__ = ["FourBarPlantSide", "RegulatedFlight", "WingbeatSamples", "fly_parts", "fly_regulated", "fly_regulated_batch"]
+__all__ = ["FourBarPlantSide", "RegulatedFlight", "fly_regulated", "fly_regulated_batch"]
 
 FloatArray = NDArray[np.float64]
 _RATES = slice(OUT_RATE_P, OUT_RATE_R + 1)
@@ -36,13 +37,12 @@ _FORCE = slice(OUT_FORCE_X, OUT_FORCE_Z + 1)
 
 
 @dataclass(frozen=True)
-class RegulatedFlight:
+class RegulatedFlight(WingbeatFlight):
     """The state at every section (first row: the start, last: after the last wingbeat),
-    the durations of every wingbeat and, if recorded, every RK4 step's state."""
+    the durations of every wingbeat and, if recorded, every RK4 step's state
+    ((wingbeats, 6 × steps_per_piece, n_state))."""
 
-    sections: FloatArray        # (wingbeats + 1, n_state)
-    inputs: FloatArray          # (wingbeats, 6)
-    steps: FloatArray | None    # (wingbeats, 6 × steps_per_piece, n_state)
+    steps: FloatArray | None = None
 
     @property
     def periods(self) -> FloatArray:
@@ -119,22 +119,12 @@ def fly_regulated_batch(model: fb.FourBarModel, gains: FourBarGains, x0: FloatAr
     return sections, inputs
 
 
-@dataclass(frozen=True)
-class WingbeatSamples:
-    """What the plant measures through one wingbeat: at each IMU sample (after the start),
-    its time, the plant's outputs and the IMU's (gyro, accel)."""
-
-    time: FloatArray         # (n,) s since the flight's start
-    states: FloatArray       # (n, n_state)
-    outputs: FloatArray      # (n, n_output)
-    imu: FloatArray          # (n, 6)
-
-
 class FourBarPlantSide:
     """The four-bar plant node's numerics: the state at each section, and one wingbeat at
-    a time under the durations the controller sent, measured by the IMU as it goes. The
-    wingbeat is :func:`flapping_sil.models.fourbar.fourbar_wingbeat`, as in the loops
-    above, so a graph flies the batch loop's numbers."""
+    a time under the durations the controller sent, measured by the IMU as it goes
+    (flapping_sil.engine.wingbeat_run.PlantSide). The wingbeat is
+    :func:`flapping_sil.models.fourbar.fourbar_wingbeat`, as in the loops above, so a
+    graph flies the batch loop's numbers."""
 
     def __init__(self, run: "FourBarRun") -> None:
         from flapping_sil.sensors.imu import ImuStream
@@ -178,24 +168,7 @@ class FourBarPlantSide:
             y = outputs[i]
             imu[i] = self.imu.sample(y[_RATES], y[_FORCE], y[OUT_FLAP_FREQ], y[OUT_FLAP_PHASE], t_local[i] - previous)
             previous = t_local[i]
-        samples = WingbeatSamples(self.time + t_local, states, outputs, imu)
+        samples = WingbeatSamples(self.time + t_local, states, imu)
         self.time += period
         self.k += 1
         return samples
-
-
-def fly_parts(run: "FourBarRun") -> RegulatedFlight:
-    """The node graph's parts — plant side and regulator — called in order in one process
-    (what the graph does across processes); equals :func:`fly_regulated` bit for bit."""
-    from flapping_sil.autopilot.fourbar_regulator import OncePerWingbeatRegulator, section_coordinates
-
-    plant = FourBarPlantSide(run)
-    regulator = OncePerWingbeatRegulator(run.design.gains)
-    sections = [plant.x.copy()]
-    inputs = []
-    for _ in range(run.wingbeats):
-        u = regulator.step(section_coordinates(plant.x, run.design.gains.attitude_star))
-        inputs.append(u)
-        plant.fly(u)
-        sections.append(plant.x.copy())
-    return RegulatedFlight(np.array(sections), np.array(inputs), None)

@@ -6,39 +6,30 @@ others, flapping_sil.analysis.fourbar_recovery.PERTURBATIONS), how many wingbeat
 fly, and the IMU (parameter file, samples per wingbeat, seed). :func:`load_fourbar_run`
 makes the one run it describes: the limit cycle, the design and the start state — the
 same numbers in every process that loads it, so the node graph and the batch loop fly
-the same run.
+the same run; :func:`wingbeat_run` gives it to the robot-neutral graph
+(flapping_sil.engine.wingbeat_run).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from flapping_sil.analysis.fourbar_control import Design, RegulatorWeights, design_regulator
-from flapping_sil.analysis.fourbar_recovery import PERTURBATIONS, perturbed_start
+from flapping_sil.analysis.perturbations import PerturbationSpec
 from flapping_sil.analysis.fourbar_trim import HoverOrbit, TrimError, hover_orbit
-from flapping_sil.config import ConfigError, build, load_yaml, param
+from flapping_sil.config import ConfigError, build, param
+from flapping_sil.engine.wingbeat_run import WingbeatRun, read_scenario
 from flapping_sil.models import fourbar as fb
 from flapping_sil.paths import resolve
 from flapping_sil.sensors.imu import ImuParams, load_imu_params
 
-__all__ = ["FourBarRun", "ROBOT", "load_fourbar_run", "scenario_robot"]
+__all__ = ["FourBarRun", "ROBOT", "load_fourbar_run", "wingbeat_run"]
 
 ROBOT = "fourbar"
 TOP_KEYS = {"name", "description", "robot", "plant", "controller", "perturbation", "wingbeats", "imu"}
-
-
-@dataclass(frozen=True)
-class PerturbationSpec:
-    kind: str = param("none", doc="one of PERTURBATIONS, or none (the limit cycle itself)")
-    size: float = param(0.0, lo=-1e3, hi=1e3, doc="deg (attitude), deg/s (rates) or m/s (velocities)")
-
-    def validate(self, source: str, prefix: str) -> None:
-        if self.kind != "none" and self.kind not in PERTURBATIONS:
-            raise ConfigError(source, f"{prefix}kind", f"{self.kind!r} is not none or one of {', '.join(PERTURBATIONS)}")
 
 
 @dataclass(frozen=True)
@@ -65,54 +56,56 @@ class FourBarRun:
     imu_seed: int
 
 
-def scenario_robot(path: str | Path) -> str:
-    """The ``robot`` a scenario file names (``nimble`` when it names none)."""
-    data = load_yaml(path)
-    robot = data.get("robot", "nimble")
-    if not isinstance(robot, str):
-        raise ConfigError(str(path), "robot", f"expected a robot name, got {robot!r}")
-    return robot
-
-
-def _section(data: dict[str, Any], key: str, source: str) -> dict[str, Any]:
-    value = data.get(key, {})
-    if value is None:
-        return {}
-    if not isinstance(value, dict):
-        raise ConfigError(source, key, f"expected a mapping, got {type(value).__name__}")
-    return value
-
-
 def load_fourbar_run(path: str | Path) -> FourBarRun:
     """The run a four-bar scenario file describes (module docstring); ConfigError when the
     file or what it refers to is bad, or no hover limit cycle exists for its parameters."""
-    source = str(path)
-    data = load_yaml(path)
-    unknown = set(data) - TOP_KEYS
-    if unknown:
-        raise ConfigError(source, sorted(unknown)[0], f"unknown key (known keys: {', '.join(sorted(TOP_KEYS))})")
-    if data.get("robot") != ROBOT:
-        raise ConfigError(source, "robot", f"a four-bar scenario says robot: {ROBOT}, got {data.get('robot')!r}")
-    name = data.get("name", Path(path).stem)
-    wingbeats = data.get("wingbeats", 40)
-    if isinstance(wingbeats, bool) or not isinstance(wingbeats, int) or not 1 <= wingbeats <= 100000:
-        raise ConfigError(source, "wingbeats", f"expected a whole number of wingbeats in [1, 100000], got {wingbeats!r}")
-    here = Path(path).resolve().parent
-    plant = _section(data, "plant", source)
-    unknown = set(plant) - {"params"}
-    if unknown:
-        raise ConfigError(source, f"plant.{sorted(unknown)[0]}", "unknown key (known keys: params)")
-    model = fb.load_model(resolve(plant.get("params", "fourbar/fourbar.yaml"), here))
-    weights = build(RegulatorWeights, _section(data, "controller", source), source, "controller.")
-    perturbation = build(PerturbationSpec, _section(data, "perturbation", source), source, "perturbation.")
-    imu_spec = build(ImuSpec, _section(data, "imu", source), source, "imu.")
-    imu = load_imu_params(resolve(imu_spec.params, here))
+    f = read_scenario(path, ROBOT, TOP_KEYS, 40)
+    plant = f.section("plant", {"params"})
+    model = fb.load_model(resolve(plant.get("params", "fourbar/fourbar.yaml"), f.folder))
+    weights = build(RegulatorWeights, f.section("controller"), f.source, "controller.")
+    perturbation = build(PerturbationSpec, f.section("perturbation"), f.source, "perturbation.")
+    imu_spec = build(ImuSpec, f.section("imu"), f.source, "imu.")
+    imu = load_imu_params(resolve(imu_spec.params, f.folder))
     try:
         orbit = hover_orbit(model)
     except TrimError as exc:
-        raise ConfigError(source, "plant.params", str(exc)) from None
+        raise ConfigError(f.source, "plant.params", str(exc)) from None
     design = design_regulator(model, orbit, weights)
-    start = orbit.state.copy() if perturbation.kind == "none" else \
-        perturbed_start(orbit, perturbation.kind, perturbation.size)
-    return FourBarRun(str(name), model, orbit, design, start, wingbeats, perturbation, imu,
-                      imu_spec.samples_per_piece, imu_spec.seed)
+    return FourBarRun(f.name, model, orbit, design, perturbation.apply(orbit.state, fb.S_X), f.wingbeats, perturbation,
+                      imu, imu_spec.samples_per_piece, imu_spec.seed)
+
+
+def wingbeat_run(path: str | Path) -> WingbeatRun:
+    """The four-bar scenario as the node graph, bags and CLI fly it."""
+    from flapping_sil.analysis.fourbar_recovery import recovery
+    from flapping_sil.autopilot.fourbar_regulator import FourBarGains, OncePerWingbeatRegulator, section_coordinates
+    from flapping_sil.engine.fourbar_loop import FourBarPlantSide, RegulatedFlight, fly_regulated
+
+    run = load_fourbar_run(path)
+
+    class Regulator:
+        def __init__(self, gains: FourBarGains) -> None:
+            self.gains = gains
+            self.regulator = OncePerWingbeatRegulator(gains)
+
+        def step(self, body: np.ndarray) -> np.ndarray:
+            x = np.zeros(fb.N_STATE)
+            x[fb.S_X:fb.S_X + 13] = body
+            return self.regulator.step(section_coordinates(x, self.gains.attitude_star))
+
+    def controller(gains_file: str | None) -> Regulator:
+        return Regulator(FourBarGains.load(gains_file) if gains_file else run.design.gains)
+
+    def batch() -> RegulatedFlight:
+        return fly_regulated(run.model, run.design.gains, run.start, run.wingbeats, run.orbit.steps_per_piece)
+
+    def describe(flight) -> str:
+        g = run.design.gains
+        r = recovery(RegulatedFlight(flight.sections, flight.inputs), run.orbit, g.u_min, g.u_max)
+        settled = "not settled" if r.settled_wingbeat is None else f"settled after {r.settled_wingbeat} wingbeats"
+        return (f"{len(flight.inputs)} wingbeats, {settled}, largest period change {100 * r.max_period_change:.2f} %, "
+                f"final attitude error {np.degrees(r.final_attitude_error):.4f} deg, position error "
+                f"{1e3 * r.final_position_error:.3f} mm" + (", durations saturated" if r.saturated else ""))
+
+    return WingbeatRun(ROBOT, run.name, run.wingbeats, fb.INPUT_NAMES, fb.S_X, fb.N_STATE, run.orbit.control.copy(),
+                       lambda: FourBarPlantSide(run), controller, fb.check_control, batch, describe)

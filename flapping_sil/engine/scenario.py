@@ -93,7 +93,7 @@ def load_scenario(path: str | Path) -> Scenario:
     if data.get("robot", "nimble") != "nimble":
         robot = data.get("robot")
         raise ConfigError(src, "robot", f"this is a {robot!r} scenario, not the Nimble's: fly it with flapping-sil "
-                                        f"simulate or run (they read its robot) or ros2 launch flapping_sil {robot}.launch.py")
+                                        "simulate or run (they read its robot) or ros2 launch flapping_sil wingbeat.launch.py")
     data.pop("robot", None)
     unknown = set(data) - TOP_KEYS
     if unknown:

@@ -1,13 +1,14 @@
-"""Four-bar flights as rosbag2 bags (MCAP), without rclpy: the batch flight written as the
-node graph records it, and a recorded flight read back.
+"""Flights of wingbeat-resolved robots (the four-bar robot, the RoboBee) as rosbag2 bags
+(MCAP), without rclpy: a run written as the node graph records it, and a recorded flight
+read back.
 
-:func:`export_flight` flies a four-bar run with the graph's own parts
-(flapping_sil.engine.fourbar_loop.FourBarPlantSide and the once-per-wingbeat regulator) and
-writes what the plant and controller nodes publish, in their order and with their stamps:
-``/clock``, ``/imu``, ``/ground_truth``, ``/section_state`` and ``/actuator_controls``.
-:func:`read_flight` takes the sections and commands back out of any such bag (a graph
-recording or an export) with the bag's own schemas, so two flights compare number for
-number (:func:`compare_flights`).
+:func:`export_flight` flies a run (flapping_sil.engine.wingbeat_run.WingbeatRun) with the
+graph's own parts — the robot's plant side and its once-per-wingbeat controller, which sees
+only the body at each section — and writes what the plant and controller nodes publish,
+in their order and with their stamps: ``/clock``, ``/imu``, ``/ground_truth``,
+``/section_state`` and ``/actuator_controls``. :func:`read_flight` takes the sections
+(body states) and commands back out of any such bag (a graph recording or an export) with
+the bag's own schemas, so two flights compare number for number (:func:`compare_flights`).
 """
 
 from __future__ import annotations
@@ -21,9 +22,7 @@ import numpy as np
 from flapping_sil.bags import cdr
 from flapping_sil.bags.reader import BagError, iter_decoded
 from flapping_sil.bags.writer import BagWriter, qos_profile
-from flapping_sil.engine.fourbar_loop import FourBarPlantSide, RegulatedFlight
-from flapping_sil.engine.fourbar_scenario import FourBarRun
-from flapping_sil.models import fourbar as fb
+from flapping_sil.engine.wingbeat_run import BODY_STATES, WingbeatFlight, WingbeatRun
 from flapping_sil.topics import (FRAME_BASE_LINK, FRAME_IMU, FRAME_ODOM, TOPIC_ACTUATOR_CONTROLS, TOPIC_CLOCK,
                                  TOPIC_GROUND_TRUTH, TOPIC_IMU, TOPIC_SECTION_STATE, in_namespace, topic_qos)
 
@@ -63,19 +62,17 @@ def _imu(imu: np.ndarray, stamp: Any) -> Any:
                    angular_velocity=_vector3(imu[0:3]), linear_acceleration=_vector3(imu[3:6]))
 
 
-def export_flight(run: FourBarRun, bag: str | Path, compression: str = "zstd") -> RegulatedFlight:
+def export_flight(run: WingbeatRun, bag: str | Path, compression: str = "zstd") -> WingbeatFlight:
     """Fly ``run`` and write it to the new bag folder ``bag`` (module docstring); returns the
     flight (sections and commands)."""
-    from flapping_sil.autopilot.fourbar_regulator import OncePerWingbeatRegulator, section_coordinates
-
     writer = BagWriter(Path(bag), compression=compression, flush_interval_s=0.0,
-                       custom_data={"robot": "fourbar", "scenario": run.name})
+                       custom_data={"robot": run.robot, "scenario": run.name})
     for topic, type_name in TOPIC_TYPES.items():
         spec = topic_qos(topic, "lockstep")
         writer.add_topic(topic, type_name, [qos_profile(depth=spec.depth, reliability=spec.reliability,
                                                         durability=spec.durability)])
-    plant = FourBarPlantSide(run)
-    regulator = OncePerWingbeatRegulator(run.design.gains)
+    plant = run.make_plant()
+    controller = run.make_controller(None)
     sections = [plant.x.copy()]
     inputs = []
 
@@ -86,39 +83,40 @@ def export_flight(run: FourBarRun, bag: str | Path, compression: str = "zstd") -
         ns = round(plant.time * 1e9)
         put(TOPIC_CLOCK, cdr.new("rosgraph_msgs/msg/Clock", clock=cdr.stamp(ns)), ns)
         if plant.k == 0:
-            put(TOPIC_GROUND_TRUTH, _body_state(plant.x, cdr.stamp(ns)), ns)
-        put(TOPIC_SECTION_STATE, _body_state(plant.x, cdr.stamp(ns)), ns)
+            put(TOPIC_GROUND_TRUTH, _body_state(run.body(plant.x), cdr.stamp(ns)), ns)
+        put(TOPIC_SECTION_STATE, _body_state(run.body(plant.x), cdr.stamp(ns)), ns)
         return ns
 
     try:
         ns = section()
         for k in range(run.wingbeats):
-            u = regulator.step(section_coordinates(plant.x, run.design.gains.attitude_star))
+            u = controller.step(run.body(plant.x))
             inputs.append(u)
             put(TOPIC_ACTUATOR_CONTROLS, cdr.new(
                 "flapping_sil/msg/ActuatorControls",
                 header=cdr.new("std_msgs/msg/Header", stamp=cdr.stamp(ns), frame_id=FRAME_BASE_LINK),
-                tick=k, controls=np.asarray(u, dtype=np.float64), names=list(fb.INPUT_NAMES)), ns)
+                tick=k, controls=np.asarray(u, dtype=np.float64), names=list(run.input_names)), ns)
             samples = plant.fly(u)
             for t, x, imu in zip(samples.time, samples.states, samples.imu):
                 t_ns = round(float(t) * 1e9)
                 put(TOPIC_CLOCK, cdr.new("rosgraph_msgs/msg/Clock", clock=cdr.stamp(t_ns)), t_ns)
                 put(TOPIC_IMU, _imu(imu, cdr.stamp(t_ns)), t_ns)
-                put(TOPIC_GROUND_TRUTH, _body_state(x, cdr.stamp(t_ns)), t_ns)
+                put(TOPIC_GROUND_TRUTH, _body_state(run.body(x), cdr.stamp(t_ns)), t_ns)
             sections.append(plant.x.copy())
             ns = section()
     finally:
         writer.close()
-    return RegulatedFlight(np.array(sections), np.array(inputs), None)
+    return WingbeatFlight(np.array(sections), np.array(inputs))
 
 
 def _stamp_ns(header: Any) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-def read_flight(bag: str | Path, namespace: str = "/") -> RegulatedFlight:
-    """Sections (from ``section_state``) and commands (from ``actuator_controls``, by tick)
-    of a four-bar bag; BagError if the bag has neither or they do not fit together."""
+def read_flight(bag: str | Path, input_names: tuple[str, ...], namespace: str = "/") -> WingbeatFlight:
+    """Sections (the body states on ``section_state``) and commands (``actuator_controls``,
+    by tick, named ``input_names``) of a wingbeat robot's bag; BagError if the bag has
+    neither, or a command of another robot, or a wingbeat without a command."""
     section_topic = in_namespace(TOPIC_SECTION_STATE, namespace)
     controls_topic = in_namespace(TOPIC_ACTUATOR_CONTROLS, namespace)
     sections: list[tuple[int, np.ndarray]] = []
@@ -127,38 +125,39 @@ def read_flight(bag: str | Path, namespace: str = "/") -> RegulatedFlight:
         if meta.topic == section_topic:
             p, q = msg.pose.pose.position, msg.pose.pose.orientation
             v, w = msg.twist.twist.linear, msg.twist.twist.angular
-            x = np.zeros(fb.N_STATE)
-            x[:13] = [p.x, p.y, p.z, q.w, q.x, q.y, q.z, v.x, v.y, v.z, w.x, w.y, w.z]
-            sections.append((_stamp_ns(msg.header), x))
+            body = np.array([p.x, p.y, p.z, q.w, q.x, q.y, q.z, v.x, v.y, v.z, w.x, w.y, w.z])
+            sections.append((_stamp_ns(msg.header), body))
         else:
-            if list(msg.names) != list(fb.INPUT_NAMES):
-                raise BagError(f"{bag}: {controls_topic} tick {msg.tick}: names {list(msg.names)} are not the "
-                               f"four-bar's {list(fb.INPUT_NAMES)}")
+            if list(msg.names) != list(input_names):
+                raise BagError(f"{bag}: {controls_topic} tick {msg.tick}: names {list(msg.names)} are not "
+                               f"{list(input_names)} (a bag of another robot?)")
             controls[int(msg.tick)] = np.asarray(msg.controls, dtype=float)
     if not sections:
-        raise BagError(f"{bag}: no {section_topic}: not a four-bar flight (or another namespace: --namespace)")
+        raise BagError(f"{bag}: no {section_topic}: not a wingbeat robot's flight (or another namespace: --namespace)")
     sections.sort(key=lambda s: s[0])
     n = len(sections) - 1
     missing = [k for k in range(n) if k not in controls]
     if missing:
         raise BagError(f"{bag}: {controls_topic} has no command for wingbeat {missing[0]} of {n}")
-    return RegulatedFlight(np.array([s[1] for s in sections]), np.array([controls[k] for k in range(n)]), None)
+    return WingbeatFlight(np.array([s[1] for s in sections]), np.array([controls[k] for k in range(n)]))
 
 
 @dataclass(frozen=True)
 class FlightDifference:
     wingbeats: int
     max_state_difference: float      # over every section and body state (SI units)
-    max_input_difference: float      # s
+    max_input_difference: float      # in the inputs' units
     identical: bool                  # bit for bit
 
 
-def compare_flights(a: RegulatedFlight, b: RegulatedFlight) -> FlightDifference:
-    """How far two four-bar flights are apart, over the wingbeats both flew."""
+def compare_flights(a: WingbeatFlight, b: WingbeatFlight, body_a: int = 0, body_b: int = 0) -> FlightDifference:
+    """How far two flights are apart in their body states (from index ``body_a``/``body_b``
+    of their sections: 0 for a bag's) and commands, over the wingbeats both flew."""
     n = min(len(a.inputs), len(b.inputs))
     if n == 0:
         raise ValueError("a flight without wingbeats cannot be compared")
-    sa, sb = a.sections[:n + 1, :13], b.sections[:n + 1, :13]
+    sa = a.sections[:n + 1, body_a:body_a + BODY_STATES]
+    sb = b.sections[:n + 1, body_b:body_b + BODY_STATES]
     ua, ub = a.inputs[:n], b.inputs[:n]
     return FlightDifference(n, float(np.max(np.abs(sa - sb))), float(np.max(np.abs(ua - ub))),
                             bool(np.array_equal(sa, sb) and np.array_equal(ua, ub)))

@@ -1,17 +1,17 @@
-"""plant (four-bar robot): the wingbeat-resolved dynamics and IMU; owns sim time.
+"""plant (a wingbeat-resolved robot: the four-bar robot, the RoboBee): dynamics and IMU;
+owns sim time.
 
-Lockstep, one exchange per wingbeat (Vejdani et al. §5.2: the controller acts once per
-wingbeat, at the downstroke's start the contact plates sense): publish the state at the
-start of wingbeat k on ``section_state`` (nav_msgs/Odometry, stamped at the section's sim
-time), wait for the controller's ``actuator_controls`` with tick k (the six segment
-durations, flapping_sil/ActuatorControls), fly the wingbeat, publishing ``/clock``,
-``imu`` (sensor_msgs/Imu) and ``ground_truth`` (nav_msgs/Odometry, the 6-DOF state) at
-every IMU sample through it, then the next section. A command that is not a wingbeat the
-model can fly (non-finite, a duration not positive, the wrong length or names) is refused
-with a warning and the last valid one flown again (the trim's at the start); no command
-within ``watchdog_timeout_s`` ends the run (exit code 3). A recorder on
-``recorder/progress`` holds the plant back, as for the Nimble's plant (nodes/step_gate.py).
-The numerics: flapping_sil.engine.fourbar_loop.FourBarPlantSide.
+Lockstep, one exchange per wingbeat (Vejdani et al. §5.2, Clawson et al. 2020 §V: the
+controller acts once per wingbeat): publish the state at the start of wingbeat k on
+``section_state`` (nav_msgs/Odometry, stamped at the section's sim time), wait for the
+controller's ``actuator_controls`` with tick k (flapping_sil/ActuatorControls, the robot's
+inputs by name), fly the wingbeat, publishing ``/clock``, ``imu`` (sensor_msgs/Imu) and
+``ground_truth`` (nav_msgs/Odometry, the 6-DOF state) at every IMU sample through it, then
+the next section. A command the robot cannot fly (non-finite, out of its domain, the wrong
+length or names) is refused with a warning and the last valid one flown again (the trim's
+at the start); no command within ``watchdog_timeout_s`` ends the run (exit code 3). A
+recorder on ``recorder/progress`` holds the plant back, as for the Nimble's plant
+(nodes/step_gate.py). The robot comes from the scenario (flapping_sil.engine.wingbeat_run).
 """
 
 from __future__ import annotations
@@ -28,9 +28,7 @@ from sensor_msgs.msg import Imu
 
 from flapping_sil import topics
 from flapping_sil.config import ConfigError
-from flapping_sil.engine.fourbar_loop import FourBarPlantSide
-from flapping_sil.engine.fourbar_scenario import load_fourbar_run
-from flapping_sil.models import fourbar as fb
+from flapping_sil.engine.wingbeat_run import load_wingbeat_run
 from flapping_sil.msg import ActuatorControls
 from flapping_sil.nodes import common, convert
 from flapping_sil.nodes.step_gate import RecorderGate
@@ -59,13 +57,13 @@ def read_only(description: str) -> ParameterDescriptor:
     return ParameterDescriptor(description=description, read_only=True)
 
 
-class FourBarPlantNode(Node):
+class WingbeatPlantNode(Node):
     message_driven = True
 
     def __init__(self) -> None:
         super().__init__("plant")
-        self.declare_parameter("scenario", "", read_only("four-bar scenario YAML (config/scenarios/fourbar_*.yaml); "
-                                                         "every node of the graph must get the same"))
+        self.declare_parameter("scenario", "", read_only("scenario YAML of a wingbeat-resolved robot (config/scenarios/"
+                                                         "fourbar_*.yaml, robobee_*.yaml); every node must get the same"))
         self.declare_parameter("mode", "lockstep", read_only("lockstep only: the plant waits for each wingbeat's command"))
         self.declare_parameter("watchdog_timeout_s", 10.0, ParameterDescriptor(
             description="end the run (exit code 3) when no command came for this long [s, wall clock]",
@@ -74,14 +72,14 @@ class FourBarPlantNode(Node):
         wanted = common.declare_wait_for_nodes(self)
         path = self.get_parameter("scenario").value
         if not path:
-            raise ConfigError(self.get_name(), "scenario", "parameter not set: -p scenario:=path/to/fourbar_scenario.yaml")
+            raise ConfigError(self.get_name(), "scenario", "parameter not set: -p scenario:=path/to/scenario.yaml")
         if self.get_parameter("mode").value != "lockstep":
-            raise ConfigError(self.get_name(), "mode", "the four-bar graph runs in lockstep only")
-        self.run = load_fourbar_run(path)
-        self.side = FourBarPlantSide(self.run)
+            raise ConfigError(self.get_name(), "mode", "the wingbeat graph runs in lockstep only")
+        self.run = load_wingbeat_run(path)
+        self.side = self.run.make_plant()
         self.timeout = float(self.get_parameter("watchdog_timeout_s").value)
         self.frames = Frames.of(self.get_namespace())
-        self.held = self.run.orbit.control.copy()          # flown when a command is refused
+        self.held = self.run.trim_command.copy()          # flown when a command is refused
         self.refused = 0
         self.finished = False
         self.exit_code = 0
@@ -125,8 +123,8 @@ class FourBarPlantNode(Node):
         stamp = common.stamp_of_time(self.side.time)
         self.pub_clock.publish(Clock(clock=stamp))
         if self.side.k == 0:
-            self.pub_truth.publish(convert.body_state_message(self.side.x, stamp, self.frames))
-        self.pub_section.publish(convert.body_state_message(self.side.x, stamp, self.frames))
+            self.pub_truth.publish(convert.body_state_message(self.run.body(self.side.x), stamp, self.frames))
+        self.pub_section.publish(convert.body_state_message(self.run.body(self.side.x), stamp, self.frames))
 
     def on_controls(self, msg: ActuatorControls) -> None:
         if not self.started or self.finished:
@@ -141,11 +139,11 @@ class FourBarPlantNode(Node):
 
     def _checked(self, msg: ActuatorControls) -> np.ndarray:
         problem = None
-        if list(msg.names) != list(fb.INPUT_NAMES):
-            problem = f"names {list(msg.names)} are not {list(fb.INPUT_NAMES)}"
+        if list(msg.names) != list(self.run.input_names):
+            problem = f"names {list(msg.names)} are not {list(self.run.input_names)}"
         else:
             try:
-                return fb.check_control(np.array(msg.controls, dtype=float)).copy()
+                return self.run.check_command(np.array(msg.controls, dtype=float)).copy()
             except ValueError as exc:
                 problem = str(exc)
         self.refused += 1
@@ -160,7 +158,7 @@ class FourBarPlantNode(Node):
             stamp = common.stamp_of_time(float(t))
             self.pub_clock.publish(Clock(clock=stamp))
             self.pub_imu.publish(convert.imu_message(imu, stamp, self.frames))
-            self.pub_truth.publish(convert.body_state_message(x, stamp, self.frames))
+            self.pub_truth.publish(convert.body_state_message(self.run.body(x), stamp, self.frames))
         self.gate.section_ns.append(tick_ns_of(self.side.time))
         self.waiting_since = time.monotonic()
         self.publish_section()
@@ -190,7 +188,7 @@ def tick_ns_of(t: float) -> int:
 
 
 def main() -> None:
-    sys.exit(common.run_node(FourBarPlantNode))
+    sys.exit(common.run_node(WingbeatPlantNode))
 
 
 if __name__ == "__main__":
