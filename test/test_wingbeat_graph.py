@@ -23,9 +23,9 @@ from flapping_sil import topics
 from flapping_sil.bags.reader import iter_raw
 from flapping_sil.bags.wingbeat import compare_flights, export_flight, read_flight
 from flapping_sil.cli.graph import run_wingbeat_graph
-from flapping_sil.engine.fourbar_scenario import load_fourbar_run
 from flapping_sil.engine.wingbeat_run import fly_parts, load_wingbeat_run
 from flapping_sil.models import fourbar as fb
+from flapping_sil.robots.fourbar import load_fourbar_run
 from flapping_sil.msg import ActuatorControls
 from flapping_sil.nodes import common
 

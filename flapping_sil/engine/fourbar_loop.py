@@ -12,7 +12,6 @@ over runs, with the same kernels in the same order: each run equals
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
@@ -21,13 +20,11 @@ from numpy.typing import NDArray
 from flapping_sil.autopilot.fourbar_regulator import (
     COORDINATES, FourBarGains, regulator_kernel, section_coordinates_kernel,
 )
-from flapping_sil.models import fourbar as fb
 from flapping_sil.engine.wingbeat_run import WingbeatFlight, WingbeatSamples
+from flapping_sil.models import fourbar as fb
 from flapping_sil.models.integrators import new_work
 from flapping_sil.models.plant import OUT_FLAP_FREQ, OUT_FLAP_PHASE, OUT_FORCE_X, OUT_FORCE_Z, OUT_RATE_P, OUT_RATE_R
-
-if TYPE_CHECKING:
-    from flapping_sil.engine.fourbar_scenario import FourBarRun
+from flapping_sil.sensors.imu import ImuParams
 
 __all__ = ["FourBarPlantSide", "RegulatedFlight", "fly_regulated", "fly_regulated_batch"]
 
@@ -126,18 +123,19 @@ class FourBarPlantSide:
     :func:`flapping_sil.models.fourbar.fourbar_wingbeat`, as in the loops above, so a
     graph flies the batch loop's numbers."""
 
-    def __init__(self, run: "FourBarRun") -> None:
+    def __init__(self, model: fb.FourBarModel, start: FloatArray, steps_per_piece: int, imu: ImuParams,
+                 imu_samples_per_piece: int, imu_seed: int) -> None:
         from flapping_sil.sensors.imu import ImuStream
         from flapping_sil.sensors.rng import NormalStream
 
-        self.plant = fb.FourBarPlant(run.model)
-        self.steps = run.orbit.steps_per_piece
-        if self.steps % run.imu_samples_per_piece:
-            raise ValueError(f"{run.imu_samples_per_piece} IMU samples per piece do not divide the "
+        self.plant = fb.FourBarPlant(model)
+        self.steps = steps_per_piece
+        if self.steps % imu_samples_per_piece:
+            raise ValueError(f"{imu_samples_per_piece} IMU samples per piece do not divide the "
                              f"{self.steps} integration steps of a piece")
-        self.every = self.steps // run.imu_samples_per_piece
-        self.imu = ImuStream(run.imu, NormalStream(run.imu_seed))
-        self.x = np.array(run.start, dtype=float)
+        self.every = self.steps // imu_samples_per_piece
+        self.imu = ImuStream(imu, NormalStream(imu_seed))
+        self.x = np.array(start, dtype=float)
         self.k = 0
         self.time = 0.0
         self._work = new_work(fb.N_STATE)

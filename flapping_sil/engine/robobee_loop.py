@@ -20,12 +20,16 @@ from numpy.typing import NDArray
 from flapping_sil.autopilot.robobee_regulator import (
     RegulatorGains, WingbeatRegulator, body_coordinates, body_coordinates_kernel, regulator_kernel,
 )
+from flapping_sil.engine.wingbeat_run import WingbeatSamples
 from flapping_sil.models import robobee as rb
 from flapping_sil.models.integrators import new_work, rk4_integrate
+from flapping_sil.sensors.imu import ImuParams
 
-__all__ = ["RegulatedFlight", "fly_regulated", "fly_regulated_batch"]
+__all__ = ["RegulatedFlight", "RoboBeePlantSide", "TICKS_PER_WINGBEAT", "fly_regulated", "fly_regulated_batch"]
 
 FloatArray = NDArray[np.float64]
+#: Control ticks per wingbeat in the wingbeat graph (960 Hz at 120 Hz flapping).
+TICKS_PER_WINGBEAT = 8
 
 
 @dataclass(frozen=True)
@@ -105,3 +109,40 @@ def fly_regulated_batch(model: rb.RoboBeeModel, gains: RegulatorGains, x0: Float
            g.u_min, g.u_max, g.attitude_star, wingbeats, ticks_per_wingbeat, steps_per_wingbeat // ticks_per_wingbeat,
            model.period / ticks_per_wingbeat, states, inputs)
     return states, inputs
+
+
+class RoboBeePlantSide:
+    """The RoboBee as the wingbeat plant node flies it: each wingbeat in TICKS_PER_WINGBEAT
+    ticks of ``Plant.step`` (the steps of fly_regulated), the IMU sampled after each tick."""
+
+    def __init__(self, model: rb.RoboBeeModel, start: np.ndarray, steps_per_wingbeat: int, imu_params: ImuParams,
+                 seed: int) -> None:
+        from flapping_sil.sensors.imu import ImuStream
+        from flapping_sil.sensors.rng import NormalStream
+
+        self.plant = rb.RoboBeePlant(model)
+        self.tick = model.period / TICKS_PER_WINGBEAT
+        self.n_sub = steps_per_wingbeat // TICKS_PER_WINGBEAT
+        self.imu = ImuStream(imu_params, NormalStream(seed))
+        self.x = np.array(start, dtype=float)
+        self.k = 0
+        self.time = 0.0
+        self._work = new_work(self.plant.n_state)
+        self._y = np.empty(self.plant.n_output)
+        self._xdot = np.empty(self.plant.n_state)
+
+    def fly(self, u: np.ndarray) -> WingbeatSamples:
+        u = np.ascontiguousarray(u, dtype=float)
+        times, states, imu = [], [], []
+        y = np.empty(self.plant.n_output)
+        for j in range(TICKS_PER_WINGBEAT):
+            self.plant.step(self.x, u, self.plant.params, self.tick, self.n_sub, self._work, self._y)
+            self.plant.evaluate(self.x, u, self.plant.params, self._xdot, y)
+            imu.append(self.imu.sample(y[rb.out.OUT_RATE_P:rb.out.OUT_RATE_R + 1],
+                                       y[rb.out.OUT_FORCE_X:rb.out.OUT_FORCE_Z + 1],
+                                       y[rb.out.OUT_FLAP_FREQ], y[rb.out.OUT_FLAP_PHASE], self.tick))
+            times.append((self.k * TICKS_PER_WINGBEAT + j + 1) * self.tick)
+            states.append(self.x.copy())
+        self.k += 1
+        self.time = self.k * TICKS_PER_WINGBEAT * self.tick
+        return WingbeatSamples(np.array(times), np.array(states), np.array(imu))

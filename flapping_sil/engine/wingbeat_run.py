@@ -3,8 +3,8 @@ the robot (the four-bar robot, the RoboBee).
 
 Such a robot's controller acts once per wingbeat, on the body's state at the wingbeat's
 start (the Poincaré section), and sends one command vector for the whole wingbeat
-(flapping_sil/ActuatorControls, docs/messages.md). A robot brings a scenario loader that
-returns a :class:`WingbeatRun`: its plant side (the body through one wingbeat under a
+(flapping_sil/ActuatorControls, docs/messages.md). A robot brings a scenario loader
+(flapping_sil/robots/) that returns a :class:`WingbeatRun`: its plant side (the body through one wingbeat under a
 command, measured by its IMU), its controller, its command check and its batch loop. The
 nodes, bags and CLI work on that and nothing robot-specific: a new robot adds its
 module to :data:`ROBOTS`.
@@ -28,7 +28,7 @@ __all__ = ["BODY_STATES", "Controller", "PlantSide", "ROBOTS", "ScenarioFile", "
 FloatArray = NDArray[np.float64]
 
 #: Wingbeat robot -> the module whose ``wingbeat_run(path)`` loads its scenarios.
-ROBOTS = {"fourbar": "flapping_sil.engine.fourbar_scenario", "robobee": "flapping_sil.engine.robobee_scenario"}
+ROBOTS = {"fourbar": "flapping_sil.robots.fourbar", "robobee": "flapping_sil.robots.robobee"}
 #: The body's 13 states as every such plant holds them from its ``x`` index on (position,
 #: qw qx qy qz, body velocity, body rate: flapping_sil.models.rigid_body).
 BODY_STATES = 13

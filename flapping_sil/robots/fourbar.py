@@ -1,4 +1,4 @@
-"""Four-bar scenario files (config/scenarios/fourbar_*.yaml): what a four-bar flight is.
+"""The four-bar robot's scenario files (config/scenarios/fourbar_*.yaml): what a four-bar flight is.
 
 A scenario names ``robot: fourbar``, the plant parameter file, the regulator's design
 settings, the perturbation of the hover it starts from (Vejdani et al. §6: nose down and
@@ -108,4 +108,6 @@ def wingbeat_run(path: str | Path) -> WingbeatRun:
                 f"{1e3 * r.final_position_error:.3f} mm" + (", durations saturated" if r.saturated else ""))
 
     return WingbeatRun(ROBOT, run.name, run.wingbeats, fb.INPUT_NAMES, fb.S_X, fb.N_STATE, run.orbit.control.copy(),
-                       lambda: FourBarPlantSide(run), controller, fb.check_control, batch, describe)
+                       lambda: FourBarPlantSide(run.model, run.start, run.orbit.steps_per_piece, run.imu,
+                                                run.imu_samples_per_piece, run.imu_seed),
+                       controller, fb.check_control, batch, describe)

@@ -1,11 +1,11 @@
-"""RoboBee scenario files (config/scenarios/robobee_*.yaml) for the wingbeat graph.
+"""The RoboBee's scenario files (config/scenarios/robobee_*.yaml) for the wingbeat graph.
 
 A scenario names ``robot: robobee``, the plant parameter file, the set point (Clawson et
 al. 2020 §V: forward speed V* and climb angle γ*; hover is 0, 0), the regulator's weights,
 a perturbation of the set point's orbit at the start, the wingbeats and the IMU. The
 regulator acts once per wingbeat (flapping_sil.autopilot.robobee_regulator); the plant
-steps in ``ticks_per_wingbeat`` control ticks (8 at 120 Hz), the IMU measuring at each, as
-flapping_sil.engine.robobee_loop.fly_regulated flies it.
+steps in TICKS_PER_WINGBEAT control ticks (8 at 120 Hz), the IMU measuring at each, as
+flapping_sil.engine.robobee_loop.fly_regulated flies it (RoboBeePlantSide).
 """
 
 from __future__ import annotations
@@ -17,16 +17,16 @@ import numpy as np
 
 from flapping_sil.analysis.perturbations import PerturbationSpec
 from flapping_sil.config import ConfigError, build, param
-from flapping_sil.engine.wingbeat_run import WingbeatFlight, WingbeatRun, WingbeatSamples, read_scenario
+from flapping_sil.engine.robobee_loop import TICKS_PER_WINGBEAT, RoboBeePlantSide, fly_regulated
+from flapping_sil.engine.wingbeat_run import WingbeatFlight, WingbeatRun, read_scenario
 from flapping_sil.models import robobee as rb
 from flapping_sil.paths import resolve
 from flapping_sil.sensors.imu import load_imu_params
 
-__all__ = ["ROBOT", "RoboBeePlantSide", "wingbeat_run"]
+__all__ = ["ROBOT", "check_command", "wingbeat_run"]
 
 ROBOT = "robobee"
 TOP_KEYS = {"name", "description", "robot", "plant", "set_point", "controller", "perturbation", "wingbeats", "imu"}
-TICKS_PER_WINGBEAT = 8
 
 
 @dataclass(frozen=True)
@@ -39,43 +39,6 @@ class SetPointSpec:
 class ImuSpec:
     params: str = param("sensors/imu_mpu6000.yaml", doc="IMU parameter file")
     seed: int = param(1, lo=0, hi=2**63 - 1, doc="seed of the IMU noise")
-
-
-class RoboBeePlantSide:
-    """The RoboBee as the wingbeat plant node flies it: each wingbeat in TICKS_PER_WINGBEAT
-    ticks of ``Plant.step`` (the steps of fly_regulated), the IMU sampled after each tick."""
-
-    def __init__(self, model: rb.RoboBeeModel, start: np.ndarray, steps_per_wingbeat: int, imu_params, seed: int):
-        from flapping_sil.models.integrators import new_work
-        from flapping_sil.sensors.imu import ImuStream
-        from flapping_sil.sensors.rng import NormalStream
-
-        self.plant = rb.RoboBeePlant(model)
-        self.tick = model.period / TICKS_PER_WINGBEAT
-        self.n_sub = steps_per_wingbeat // TICKS_PER_WINGBEAT
-        self.imu = ImuStream(imu_params, NormalStream(seed))
-        self.x = np.array(start, dtype=float)
-        self.k = 0
-        self.time = 0.0
-        self._work = new_work(self.plant.n_state)
-        self._y = np.empty(self.plant.n_output)
-        self._xdot = np.empty(self.plant.n_state)
-
-    def fly(self, u: np.ndarray) -> WingbeatSamples:
-        u = np.ascontiguousarray(u, dtype=float)
-        times, states, imu = [], [], []
-        y = np.empty(self.plant.n_output)
-        for j in range(TICKS_PER_WINGBEAT):
-            self.plant.step(self.x, u, self.plant.params, self.tick, self.n_sub, self._work, self._y)
-            self.plant.evaluate(self.x, u, self.plant.params, self._xdot, y)
-            imu.append(self.imu.sample(y[rb.out.OUT_RATE_P:rb.out.OUT_RATE_R + 1],
-                                       y[rb.out.OUT_FORCE_X:rb.out.OUT_FORCE_Z + 1],
-                                       y[rb.out.OUT_FLAP_FREQ], y[rb.out.OUT_FLAP_PHASE], self.tick))
-            times.append((self.k * TICKS_PER_WINGBEAT + j + 1) * self.tick)
-            states.append(self.x.copy())
-        self.k += 1
-        self.time = self.k * TICKS_PER_WINGBEAT * self.tick
-        return WingbeatSamples(np.array(times), np.array(states), np.array(imu))
 
 
 def check_command(u: np.ndarray) -> np.ndarray:
@@ -92,7 +55,6 @@ def wingbeat_run(path: str | Path) -> WingbeatRun:
     from flapping_sil.analysis.robobee_control import RegulatorWeights, design_regulator
     from flapping_sil.analysis.robobee_trim import TrimError, longitudinal_set_point
     from flapping_sil.autopilot.robobee_regulator import RegulatorGains, WingbeatRegulator, body_coordinates
-    from flapping_sil.engine.robobee_loop import fly_regulated
 
     f = read_scenario(path, ROBOT, TOP_KEYS, 60)
     name, wingbeats = f.name, f.wingbeats
