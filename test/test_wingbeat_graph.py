@@ -67,7 +67,8 @@ def test_the_recorded_graph_flight_is_the_batch_flight(tmp_path, scenario, wingb
     exported = tmp_path / "exported"
     export_flight(run, exported)
     graph, offline = by_topic(bag), by_topic(exported)
-    assert set(graph) == {"/clock", "/imu", "/ground_truth", "/section_state", "/actuator_controls"}
+    assert set(graph) == {"/clock", "/imu", "/ground_truth", "/section_state", "/actuator_controls", "/tf", "/tf_static"}
+    assert len(graph["/tf"]) == wingbeats + 1 and len(graph["/tf_static"]) == 1
     for topic, messages in offline.items():
         assert graph[topic] == messages, topic
     assert len(graph["/imu"]) == wingbeats * imu_per_wingbeat
@@ -131,9 +132,9 @@ def test_the_robobee_scenarios_recover_in_the_batch_loop():
     ("fourbar_perturbation_nose_down", ("kind: nose_down", "kind: sideways"), "perturbation.kind"),
     ("fourbar_perturbation_nose_down", ("robot: fourbar", "robot: fourbar\nduration_s: 3"), "duration_s"),
     ("fourbar_perturbation_nose_down", ("plant:\n", "plant:\n  mass: 1\n"), "plant.mass"),
-    ("robobee_forward_1ms", ("speed: 1.0", "speed: 5.0"), "set_point.speed"),
-    ("robobee_forward_1ms", ("wingbeats: 120", "wingbeats: many"), "wingbeats"),
-    ("robobee_forward_1ms", ("robot: robobee", "robot: robobe"), "robot"),
+    ("robobee_forward_05ms", ("speed: 0.5", "speed: 5.0"), "set_point.speed"),
+    ("robobee_forward_05ms", ("wingbeats: 120", "wingbeats: many"), "wingbeats"),
+    ("robobee_forward_05ms", ("robot: robobee", "robot: robobe"), "robot"),
 ])
 def test_a_bad_wingbeat_scenario_says_what_is_wrong(tmp_path, scenario, edit, key):
     from flapping_sil.config import ConfigError

@@ -172,7 +172,7 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
         for topic in topics:
             writer.add_topic(topic, TOPIC_TYPES[topic], [qos.get(topic) or _offered(topic)])
         if TOPIC_TF_STATIC in topics:          # the plant sends it once, before tick 0, stamped tick 0
-            writer.write(TOPIC_TF_STATIC, cdr.serialize(_tf_static(cdr.stamp(0))), stamps[0], stamps[0])
+            writer.write(TOPIC_TF_STATIC, cdr.serialize(tf_static_message(cdr.stamp(0))), stamps[0], stamps[0])
         makers = [(topic, _MAKERS[topic]) for topic in ALL_TOPICS if topic in topics and topic in _MAKERS]
         for i, (ns, tick) in enumerate(zip(stamps, ticks)):
             stamp = cdr.stamp(ns)
@@ -258,8 +258,9 @@ def _tf(s: Mapping[str, np.ndarray], i: int, stamp: Any, tick: int, source: str)
         transform=transform)])
 
 
-def _tf_static(stamp: Any) -> Any:
-    # convert.tf_static_message: every static transform in one message, all identities
+def tf_static_message(stamp: Any) -> Any:
+    """/tf_static as nodes.convert.tf_static_message: every static transform in one message,
+    all identities (root namespace)."""
     identity = cdr.new("geometry_msgs/msg/Quaternion", w=1.0)
     return cdr.new("tf2_msgs/msg/TFMessage", transforms=[cdr.new(
         "geometry_msgs/msg/TransformStamped", header=_header(stamp, parent), child_frame_id=child,

@@ -6,7 +6,7 @@ read back.
 graph's own parts — the robot's plant side and its once-per-wingbeat controller, which sees
 only the body at each section — and writes what the plant and controller nodes publish,
 in their order and with their stamps: ``/clock``, ``/imu``, ``/ground_truth``,
-``/section_state`` and ``/actuator_controls``. :func:`read_flight` takes the sections
+``/section_state``, ``/actuator_controls``, ``/tf`` and ``/tf_static``. :func:`read_flight` takes the sections
 (body states) and commands back out of any such bag (a graph recording or an export) with
 the bag's own schemas, so two flights compare number for number (:func:`compare_flights`).
 """
@@ -20,11 +20,13 @@ from typing import Any
 import numpy as np
 
 from flapping_sil.bags import cdr
+from flapping_sil.bags.export import tf_static_message
 from flapping_sil.bags.reader import BagError, iter_decoded
 from flapping_sil.bags.writer import BagWriter, qos_profile
 from flapping_sil.engine.wingbeat_run import BODY_STATES, WingbeatFlight, WingbeatRun
-from flapping_sil.topics import (FRAME_BASE_LINK, FRAME_IMU, FRAME_ODOM, TOPIC_ACTUATOR_CONTROLS, TOPIC_CLOCK,
-                                 TOPIC_GROUND_TRUTH, TOPIC_IMU, TOPIC_SECTION_STATE, in_namespace, topic_qos)
+from flapping_sil.topics import (DYNAMIC_TRANSFORM, FRAME_BASE_LINK, FRAME_IMU, FRAME_ODOM, TF_RATE_HZ, TF_STATIC_DEPTH,
+                                 TOPIC_ACTUATOR_CONTROLS, TOPIC_CLOCK, TOPIC_GROUND_TRUTH, TOPIC_IMU, TOPIC_SECTION_STATE,
+                                 TOPIC_TF, TOPIC_TF_STATIC, in_namespace, tf_depth, tf_every, topic_qos)
 
 __all__ = ["FlightDifference", "TOPIC_TYPES", "compare_flights", "export_flight", "read_flight"]
 
@@ -34,7 +36,12 @@ TOPIC_TYPES = {
     TOPIC_GROUND_TRUTH: "nav_msgs/msg/Odometry",
     TOPIC_SECTION_STATE: "nav_msgs/msg/Odometry",
     TOPIC_ACTUATOR_CONTROLS: "flapping_sil/msg/ActuatorControls",
+    TOPIC_TF: "tf2_msgs/msg/TFMessage",
+    TOPIC_TF_STATIC: "tf2_msgs/msg/TFMessage",
 }
+# /tf and /tf_static as the plant offers them (nodes.common.TF_QOS at the default 512 Hz tick, TF_STATIC_QOS)
+_QOS = {TOPIC_TF: qos_profile(depth=tf_depth(tf_every(TF_RATE_HZ, 512.0))),
+        TOPIC_TF_STATIC: qos_profile(depth=TF_STATIC_DEPTH, durability="transient_local")}
 
 
 def _vector3(v: np.ndarray) -> Any:
@@ -53,6 +60,17 @@ def _body_state(x: np.ndarray, stamp: Any) -> Any:
                    twist=cdr.new("geometry_msgs/msg/TwistWithCovariance", twist=twist))
 
 
+def _tf(x: np.ndarray, stamp: Any) -> Any:
+    """nodes.convert.body_tf_message, without rclpy."""
+    parent, child = DYNAMIC_TRANSFORM
+    transform = cdr.new("geometry_msgs/msg/Transform", translation=_vector3(x[0:3]),
+                        rotation=cdr.new("geometry_msgs/msg/Quaternion", w=float(x[3]), x=float(x[4]), y=float(x[5]),
+                                         z=float(x[6])))
+    return cdr.new("tf2_msgs/msg/TFMessage", transforms=[cdr.new(
+        "geometry_msgs/msg/TransformStamped", header=cdr.new("std_msgs/msg/Header", stamp=stamp, frame_id=parent),
+        child_frame_id=child, transform=transform)])
+
+
 def _imu(imu: np.ndarray, stamp: Any) -> Any:
     """nodes.convert.imu_message, without rclpy."""
     cov = np.zeros(9)
@@ -68,6 +86,9 @@ def export_flight(run: WingbeatRun, bag: str | Path, compression: str = "zstd") 
     writer = BagWriter(Path(bag), compression=compression, flush_interval_s=0.0,
                        custom_data={"robot": run.robot, "scenario": run.name})
     for topic, type_name in TOPIC_TYPES.items():
+        if topic in _QOS:
+            writer.add_topic(topic, type_name, [_QOS[topic]])
+            continue
         spec = topic_qos(topic, "lockstep")
         writer.add_topic(topic, type_name, [qos_profile(depth=spec.depth, reliability=spec.reliability,
                                                         durability=spec.durability)])
@@ -84,10 +105,12 @@ def export_flight(run: WingbeatRun, bag: str | Path, compression: str = "zstd") 
         put(TOPIC_CLOCK, cdr.new("rosgraph_msgs/msg/Clock", clock=cdr.stamp(ns)), ns)
         if plant.k == 0:
             put(TOPIC_GROUND_TRUTH, _body_state(run.body(plant.x), cdr.stamp(ns)), ns)
+        put(TOPIC_TF, _tf(run.body(plant.x), cdr.stamp(ns)), ns)
         put(TOPIC_SECTION_STATE, _body_state(run.body(plant.x), cdr.stamp(ns)), ns)
         return ns
 
     try:
+        put(TOPIC_TF_STATIC, tf_static_message(cdr.stamp(0)), 0)
         ns = section()
         for k in range(run.wingbeats):
             u = controller.step(run.body(plant.x))

@@ -139,7 +139,7 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
 WINGBEAT_NODES = (("plant", "flapping_sil.nodes.wingbeat_plant_node"),
                   ("controller", "flapping_sil.nodes.wingbeat_controller_node"))
 #: What such a graph's logger records (relative: they move with the namespace).
-WINGBEAT_RECORDED = ("clock", "imu", "ground_truth", "section_state", "actuator_controls")
+WINGBEAT_RECORDED = ("clock", "imu", "ground_truth", "section_state", "actuator_controls", "/tf", "/tf_static")
 
 
 def run_wingbeat_graph(scenario: Path, node_params: dict[str, list[str]] | None = None, controller: str | None = None,

@@ -98,6 +98,18 @@ def tf_message(y: np.ndarray, stamp, frames: Frames = ROOT_FRAMES) -> TFMessage:
     return TFMessage(transforms=[t])
 
 
+def body_tf_message(x: np.ndarray, stamp, frames: Frames = ROOT_FRAMES) -> TFMessage:
+    """/tf of a 6-DOF body state (:func:`body_state_message`'s layout): odom → base_link."""
+    t = TransformStamped()
+    t.header.stamp = stamp
+    t.header.frame_id, t.child_frame_id = (frames[f] for f in DYNAMIC_TRANSFORM)
+    v = t.transform.translation
+    v.x, v.y, v.z = float(x[0]), float(x[1]), float(x[2])
+    q = t.transform.rotation
+    q.w, q.x, q.y, q.z = float(x[3]), float(x[4]), float(x[5]), float(x[6])
+    return TFMessage(transforms=[t])
+
+
 def tf_static_message(stamp, frames: Frames = ROOT_FRAMES) -> TFMessage:
     """/tf_static: every static transform in one message, as tf2's static broadcaster
     sends them; all identities (the message default)."""

@@ -7,7 +7,7 @@ controller acts once per wingbeat): publish the state at the start of wingbeat k
 controller's ``actuator_controls`` with tick k (flapping_sil/ActuatorControls, the robot's
 inputs by name), fly the wingbeat, publishing ``/clock``, ``imu`` (sensor_msgs/Imu) and
 ``ground_truth`` (nav_msgs/Odometry, the 6-DOF state) at every IMU sample through it, then
-the next section. A command the robot cannot fly (non-finite, out of its domain, the wrong
+the next section, with ``/tf`` (odom → base_link) at every section and ``/tf_static`` once. A command the robot cannot fly (non-finite, out of its domain, the wrong
 length or names) is refused with a warning and the last valid one flown again (the trim's
 at the start); no command within ``watchdog_timeout_s`` ends the run (exit code 3). A
 recorder on ``recorder/progress`` holds the plant back, as for the Nimble's plant
@@ -25,6 +25,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
+from tf2_msgs.msg import TFMessage
 
 from flapping_sil import topics
 from flapping_sil.config import ConfigError
@@ -88,13 +89,17 @@ class WingbeatPlantNode(Node):
         self.pub_imu = self.create_publisher(Imu, topics.relative(topics.TOPIC_IMU), qos)
         self.pub_truth = self.create_publisher(Odometry, topics.relative(topics.TOPIC_GROUND_TRUTH), qos)
         self.pub_section = self.create_publisher(Odometry, topics.relative(topics.TOPIC_SECTION_STATE), qos)
+        # REP-105 on TF: odom -> base_link at every section, the static frames once
+        self.pub_tf = self.create_publisher(TFMessage, topics.TOPIC_TF, common.TF_QOS)
+        self.pub_tf_static = self.create_publisher(TFMessage, topics.TOPIC_TF_STATIC, common.TF_STATIC_QOS)
+        self.pub_tf_static.publish(convert.tf_static_message(common.stamp_of_time(0.0), self.frames))
         self.sub = self.create_subscription(ActuatorControls, topics.relative(topics.TOPIC_ACTUATOR_CONTROLS),
                                             self.on_controls, qos)
         self.gate = SectionRecorderGate(self)
         self.started = False
         self.waiting_since = time.monotonic()
         common.wall_timer(self, 0.2, self.check_watchdog)
-        publishers = [self.pub_clock, self.pub_imu, self.pub_truth, self.pub_section]
+        publishers = [self.pub_clock, self.pub_imu, self.pub_truth, self.pub_section, self.pub_tf]
         common.when_ready(self, wanted, publishers, lambda: self._start_when_controller_matches(bool(wanted)))
 
     def _on_set(self, params: list) -> SetParametersResult:
@@ -124,7 +129,9 @@ class WingbeatPlantNode(Node):
         self.pub_clock.publish(Clock(clock=stamp))
         if self.side.k == 0:
             self.pub_truth.publish(convert.body_state_message(self.run.body(self.side.x), stamp, self.frames))
-        self.pub_section.publish(convert.body_state_message(self.run.body(self.side.x), stamp, self.frames))
+        body = self.run.body(self.side.x)
+        self.pub_tf.publish(convert.body_tf_message(body, stamp, self.frames))
+        self.pub_section.publish(convert.body_state_message(body, stamp, self.frames))
 
     def on_controls(self, msg: ActuatorControls) -> None:
         if not self.started or self.finished:
@@ -163,7 +170,7 @@ class WingbeatPlantNode(Node):
         self.waiting_since = time.monotonic()
         self.publish_section()
         if self.side.k >= self.run.wingbeats:
-            common.flush(self.pub_clock, self.pub_imu, self.pub_truth, self.pub_section)
+            common.flush(self.pub_clock, self.pub_imu, self.pub_truth, self.pub_section, self.pub_tf, self.pub_tf_static)
             self.get_logger().info(f"flew {self.side.k} wingbeats ({self.side.time:.4f} s of sim time); "
                                    f"{self.refused} commands refused")
             self.finished = True
