@@ -149,24 +149,16 @@ class FourBarPlantSide:
         fb.fourbar_wingbeat(self.x, u, self.plant.params, self.steps, self._work, self._y, True, self._rows)
         pick = np.arange(self.every - 1, 6 * self.steps, self.every)
         piece = pick // self.steps
-        keep = edges[piece + 1] > edges[piece]         # a piece of zero length has no samples
-        pick, piece = pick[keep], piece[keep]
-        within = (pick % self.steps + 1) / self.steps
-        t_local = edges[piece] + within * (edges[piece + 1] - edges[piece])
+        pick = pick[edges[piece + 1] > edges[piece]]      # a piece of zero length has no samples
+        t_local = fb.step_times(u, self.steps)[pick]
         states = self._rows[pick].copy()
-        period = float(np.sum(u[:4]))
-        outputs = np.empty((len(pick), self.plant.n_output))
-        xdot = np.empty(fb.N_STATE)
+        outputs = fb.outputs_at(self.plant, states, t_local, u)
         imu = np.empty((len(pick), 6))
         previous = 0.0
-        for i, row in enumerate(states):
-            probe = row.copy()
-            probe[fb.S_PHASE] = 2.0 * np.pi * t_local[i] / period
-            fb.fourbar_evaluate(probe, u, self.plant.params, xdot, outputs[i])
-            y = outputs[i]
+        for i, y in enumerate(outputs):
             imu[i] = self.imu.sample(y[_RATES], y[_FORCE], y[OUT_FLAP_FREQ], y[OUT_FLAP_PHASE], t_local[i] - previous)
             previous = t_local[i]
         samples = WingbeatSamples(self.time + t_local, states, imu)
-        self.time += period
+        self.time += float(np.sum(u[:4]))
         self.k += 1
         return samples

@@ -63,7 +63,7 @@ from flapping_sil.paths import config_dir
 
 __all__ = ["FourBarModel", "FourBarParams", "FourBarPlant", "INPUT_NAMES", "STATE_NAMES", "default_model",
            "check_control", "fourbar_evaluate", "fly_wingbeat", "hover_state", "load_model", "piece_edges",
-           "symmetric_control", "wingbeat_history"]
+           "outputs_at", "step_times", "symmetric_control", "wingbeat_history"]
 
 FloatArray = NDArray[np.float64]
 
@@ -452,17 +452,32 @@ def wingbeat_history(plant: Plant, x0: ArrayLike, u: ArrayLike, steps_per_piece:
     states[0] = x
     fourbar_wingbeat(x, u, plant.params, int(steps_per_piece), new_work(N_STATE), np.empty(plant.n_output),
                      True, states[1:])
+    times = np.concatenate([[0.0], step_times(u, int(steps_per_piece))])
+    return times, states, outputs_at(plant, states, times, u)
+
+
+def step_times(u: FloatArray, steps_per_piece: int) -> FloatArray:
+    """The time into the wingbeat [s] at the end of each of :func:`fourbar_wingbeat`'s
+    6 × ``steps_per_piece`` steps (a piece of zero length repeats its start)."""
     edges = piece_edges(u)
-    times = np.concatenate([[0.0]] + [np.linspace(edges[k], edges[k + 1], int(steps_per_piece) + 1)[1:]
-                                      for k in range(6)])
-    # the phase of every state but the last, for the outputs (the last is the next wingbeat's start)
-    eval_states = states.copy()
-    eval_states[:, S_PHASE] = 2.0 * math.pi * times / edges[-1]
-    outputs = np.empty((n + 1, plant.n_output))
+    j = np.arange(6 * steps_per_piece)
+    piece = j // steps_per_piece
+    within = (j % steps_per_piece + 1) / steps_per_piece
+    return edges[piece] + within * (edges[piece + 1] - edges[piece])
+
+
+def outputs_at(plant: Plant, states: FloatArray, times: FloatArray, u: FloatArray) -> FloatArray:
+    """The plant's outputs at recorded ``states``, each at its time into the wingbeat under
+    ``u`` (the drive phase they carry is reset at the wingbeat's end, so it is set from the
+    time)."""
+    period = float(np.sum(u[:4]))
+    outputs = np.empty((len(states), plant.n_output))
     xdot = np.empty(N_STATE)
-    for i in range(n + 1):
-        fourbar_evaluate(eval_states[i], u, plant.params, xdot, outputs[i])
-    return times, states, outputs
+    for i, (row, t) in enumerate(zip(states, times)):
+        probe = np.array(row, dtype=float)
+        probe[S_PHASE] = 2.0 * math.pi * t / period
+        fourbar_evaluate(probe, u, plant.params, xdot, outputs[i])
+    return outputs
 
 
 def piece_edges(u: FloatArray) -> FloatArray:
