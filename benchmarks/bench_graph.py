@@ -6,12 +6,14 @@
 2. the full lockstep graph (plant, mocap, pilot, autopilot and the logger recording every
    topic, as separate processes) flying the nominal 30° step at 512 Hz: real-time factor
    from the plant's report;
-3. the CPU the graph's processes spend per tick, all nodes together: the CPU time of a
-   5 s flight minus that of a 0.25 s one (start-up, imports, compilation cancel), over
-   the ticks between; with the CPU budget a real-time factor of 5 leaves on this machine;
+3. the CPU the graph's processes spend per tick, all nodes together and by node: the CPU
+   time of a 5 s flight minus that of a 0.25 s one (start-up, imports, compilation
+   cancel), over the ticks between; with the CPU budget a real-time factor of 5 leaves on
+   this machine, and the CPU of one bare delivery (half the round trip of 1);
 4. the graph of (2) with the one-tick computation delay (``engine.command_delay_ticks: 1``,
    as the batch engine models it), where the plant publishes tick k+1 while the
-   autopilot still works on tick k;
+   autopilot still works on tick k; and the graph of (2) with /clock at every tick
+   instead of every 8th (the plant's ``clock_rate_hz``), side by side;
 5. real time: ``--realtime-flights`` flights of the nominal step (recorded), each with
    its command-latency histogram, the ticks that flew a late command (the timing
    contract, engine/realtime.py), the plant's late steps and the largest pitch
@@ -33,6 +35,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -107,21 +110,59 @@ def nominal_scenario(folder: Path, duration_s: float = 5.0, command_delay_ticks:
     return scenario
 
 
-def graph_flight(duration_s: float = 5.0, command_delay_ticks: int = 0) -> tuple[float, float, int]:
-    """(real-time factor, CPU seconds of all node processes, ticks) of one recorded flight
-    of the nominal scenario, ``duration_s`` long, with that computation delay."""
+class NodeCpu:
+    """CPU seconds of each node process of a running graph (this process's children, by
+    their module), sampled from /proc while they run: a node's last sample before it exits."""
+
+    def __init__(self, period_s: float = 0.01) -> None:
+        self.period_s = period_s
+        self.seconds: dict[str, float] = {}
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+
+    def __enter__(self) -> "NodeCpu":
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._done.set()
+        self._thread.join()
+
+    def _sample(self) -> None:
+        me = str(os.getpid())
+        while not self._done.is_set():
+            for pid in filter(str.isdigit, os.listdir("/proc")):
+                try:
+                    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+                    argv = Path(f"/proc/{pid}/cmdline").read_text().split("\0")
+                except OSError:
+                    continue                     # gone meanwhile
+                module = next((a for a in argv if a.startswith("flapping_sil.nodes.")), None)
+                if fields[1] == me and module is not None:      # (an exited child has no cmdline)
+                    node = module.rsplit(".", 1)[1].removesuffix("_node")
+                    self.seconds[node] = max(self.seconds.get(node, 0.0), _cpu_seconds(int(pid)))
+            self._done.wait(self.period_s)
+
+
+def graph_flight(duration_s: float = 5.0, command_delay_ticks: int = 0,
+                 plant_params: tuple[str, ...] = ()) -> tuple[float, float, int, dict[str, float]]:
+    """(real-time factor, CPU seconds of all node processes, ticks, CPU seconds by node) of
+    one recorded flight of the nominal scenario, ``duration_s`` long, with that computation
+    delay and those plant parameters."""
     log = io.StringIO()
     with tempfile.TemporaryDirectory() as tmp:
         scenario = nominal_scenario(Path(tmp), duration_s, command_delay_ticks)
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        code = run_graph(scenario, 0, bag=Path(tmp) / "bag", log=log)
+        with NodeCpu() as nodes:
+            code = run_graph(scenario, 0, bag=Path(tmp) / "bag", log=log,
+                             node_params={"plant": list(plant_params)} if plant_params else None)
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
     text = log.getvalue()
     match = re.search(r"run complete: (\d+) ticks, .*real-time factor ([0-9.]+)", text)
     if code != 0 or match is None:
         raise SystemExit(f"graph run failed:\n{text[-3000:]}")
     cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
-    return float(match.group(2)), cpu, int(match.group(1))
+    return float(match.group(2)), cpu, int(match.group(1)), nodes.seconds
 
 
 def realtime_flight(lockstep_theta, duration_s: float = 5.0) -> dict:
@@ -180,11 +221,13 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     floor, floor_cpu = round_trips_per_second(args.round_trips)
-    rtf, cpu_full, ticks_full = graph_flight()
-    _, cpu_short, ticks_short = graph_flight(duration_s=0.25)
-    rtf_pipelined, _, _ = graph_flight(command_delay_ticks=1)
+    rtf, cpu_full, ticks_full, nodes_full = graph_flight()
+    _, cpu_short, ticks_short, nodes_short = graph_flight(duration_s=0.25)
+    rtf_pipelined, _, _, _ = graph_flight(command_delay_ticks=1)
+    rtf_clock_every_tick, _, _, _ = graph_flight(plant_params=(f"clock_rate_hz:={RATE:g}",))
     graph_steps = rtf * RATE
     cpu_per_tick = (cpu_full - cpu_short) / (ticks_full - ticks_short)
+    node_us = {n: (nodes_full[n] - nodes_short.get(n, 0.0)) / (ticks_full - ticks_short) * 1e6 for n in nodes_full}
     budget = (os.cpu_count() or 1) / (5 * RATE)
     print(f"(1) bare round trip   : {floor:8.0f} per s ({1e6 / floor:.0f} µs; {floor / RATE:.2f}x real time at 512 Hz; "
           f"{floor_cpu * 1e6:.0f} µs CPU, both processes)")
@@ -195,6 +238,12 @@ def main() -> None:
     print(f"(3) graph CPU per tick: {cpu_per_tick * 1e6:8.0f} µs, all nodes ({cpu_full:.1f} s for {ticks_full} ticks, "
           f"{cpu_short:.1f} s for {ticks_short}); real-time factor 5 on {os.cpu_count()} cores allows "
           f"{budget * 1e6:.0f} µs")
+    print("    by node           : " + ", ".join(f"{n} {us:.0f} µs" for n, us in sorted(node_us.items(),
+                                                                                   key=lambda item: -item[1])))
+    print(f"    a bare delivery   : {floor_cpu * 1e6 / 2:8.0f} µs CPU (half the round trip: one publish, one wake-up "
+          "and take), the unit the graph's cost is made of")
+    print(f"(2c) /clock at every tick (plant clock_rate_hz {RATE:g}) instead of every 8th: real-time factor "
+          f"{rtf_clock_every_tick:.2f} against {rtf:.2f} ({rtf / rtf_clock_every_tick:.2f}x)")
     print(json.dumps({"metric": "round_trip_floor", "value": round(floor), "unit": "1/s"}))
     print(json.dumps({"metric": "round_trip_floor_cpu", "value": round(floor_cpu * 1e6), "unit": "us"}))
     print(json.dumps({"metric": "graph_real_time_factor", "value": rtf, "unit": "x", "target": 5}))
@@ -204,6 +253,10 @@ def main() -> None:
                       "budget_at_rtf_5": round(budget * 1e6)}))
     print(json.dumps({"metric": "graph_vs_floor", "value": round(graph_steps / floor, 3), "unit": "ratio",
                       "target": 0.7}))
+    print(json.dumps({"metric": "graph_cpu_per_tick_by_node", "unit": "us",
+                      "value": {n: round(us) for n, us in sorted(node_us.items())}}))
+    print(json.dumps({"metric": "clock_decimation_speedup", "unit": "x", "value": round(rtf / rtf_clock_every_tick, 3),
+                      "clock_rate_hz": [RATE, 64]}))
     if args.realtime_flights:
         flights = realtime_flights(args.realtime_flights, args.hogs)
         print(f"(5) real time, {len(flights)} flights of the nominal step, {args.hogs} CPU hogs beside:")

@@ -112,20 +112,38 @@ STATIC_TRANSFORMS = ((FRAME_BASE_LINK, FRAME_IMU), (FRAME_MOCAP, FRAME_ODOM))
 DYNAMIC_TRANSFORM = (FRAME_ODOM, FRAME_BASE_LINK)
 #: /tf rate by default [Hz]: every 4th tick of 512 Hz, a divisor so TF stamps are ticks.
 TF_RATE_HZ = 128
+#: /clock rate by default [Hz, sim time]: every 8th tick of 512 Hz. The lockstep nodes key
+#: their work by the messages' stamps, not by /clock, which only moves each node's sim-time
+#: clock (logs, diagnostics stamps); each /clock message costs every use_sim_time node a
+#: delivery, so it goes out at a fraction of the tick rate, as simulators do (Gazebo's
+#: gazebo_ros_init publishes /clock at a settable publish_rate). Measured: docs/architecture.md.
+CLOCK_RATE_HZ = 64
 
 
-def tf_every(tf_rate_hz: float, control_rate_hz: float) -> int:
-    """Ticks between /tf messages (0: no /tf); tick k carries one when k is a multiple.
-    The rate must divide the tick rate, so every TF stamp is a tick's."""
-    if tf_rate_hz == 0:
+def every_nth_tick(rate_hz: float, control_rate_hz: float, topic: str, zero_allowed: bool) -> int:
+    """Ticks between two messages of a topic sent at ``rate_hz`` (0: none, where allowed);
+    tick k carries one when k is a multiple. The rate must divide the tick rate, so every
+    stamp is a tick's."""
+    if zero_allowed and rate_hz == 0:
         return 0
-    ratio = control_rate_hz / tf_rate_hz if tf_rate_hz > 0 else math.nan
+    ratio = control_rate_hz / rate_hz if rate_hz > 0 else math.nan
     every = round(ratio) if math.isfinite(ratio) else 0
     if every < 1 or abs(ratio - every) > 1e-9 * ratio:
-        raise ValueError(f"{tf_rate_hz:g} Hz must be 0 (no /tf) or the tick rate {control_rate_hz:g} Hz "
+        none = f"0 (no {topic}) or " if zero_allowed else ""
+        raise ValueError(f"{rate_hz:g} Hz must be {none}the tick rate {control_rate_hz:g} Hz "
                          f"divided by a whole number (e.g. {control_rate_hz:g}, {control_rate_hz / 2:g}, "
                          f"{control_rate_hz / 4:g})")
     return every
+
+
+def tf_every(tf_rate_hz: float, control_rate_hz: float) -> int:
+    """Ticks between /tf messages (0: no /tf)."""
+    return every_nth_tick(tf_rate_hz, control_rate_hz, TOPIC_TF, zero_allowed=True)
+
+
+def clock_every(clock_rate_hz: float, control_rate_hz: float) -> int:
+    """Ticks between /clock messages (a plant always sends /clock)."""
+    return every_nth_tick(clock_rate_hz, control_rate_hz, TOPIC_CLOCK, zero_allowed=False)
 
 
 #: History depth of the real-time links (and of /tf): a reliable keep-last writer drops its

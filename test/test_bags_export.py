@@ -41,10 +41,11 @@ def _export(flown, path: Path, **kw) -> Path:
     return export_run(results, 1, path, **kw)
 
 
-def _counts(n_ticks: int, topics=ALL_TOPICS, tf_every: int = 4) -> dict[str, int]:
+def _counts(n_ticks: int, topics=ALL_TOPICS, tf_every: int = 4, clock_every: int = 8) -> dict[str, int]:
     """Messages per topic of an export of n ticks: one per tick, /tf every tf_every-th
-    (128 Hz of 512 by default), /tf_static once."""
-    special = {TOPIC_TF: len(range(0, n_ticks, tf_every)) if tf_every else 0, TOPIC_TF_STATIC: 1}
+    (128 Hz of 512 by default), /clock every clock_every-th (64 Hz), /tf_static once."""
+    special = {TOPIC_TF: len(range(0, n_ticks, tf_every)) if tf_every else 0, TOPIC_TF_STATIC: 1,
+               TOPIC_CLOCK: len(range(0, n_ticks, clock_every))}
     return {t: special.get(t, n_ticks) for t in topics}
 
 
@@ -67,7 +68,7 @@ def test_exported_values_decode_to_the_batch_arrays_exactly(flown, tmp_path):
         if topic in (TOPIC_TF, TOPIC_TF_STATIC):
             continue                                # below
         stamps = [(m.clock.sec * 10**9 + m.clock.nanosec) if topic == TOPIC_CLOCK else stamp_ns(m) for _, m in items]
-        assert stamps == [round(k / 512 * 1e9) for k in range(n)], topic
+        assert stamps == [round(k / 512 * 1e9) for k in range(0, n, 8 if topic == TOPIC_CLOCK else 1)], topic
         assert all(raw.log_time == raw.publish_time == s for (raw, _), s in zip(items, stamps))
 
     def column(topic, get):
@@ -164,6 +165,15 @@ def test_tf_rate_as_the_plants(flown, tmp_path):
     none = read_metadata(_export(flown, tmp_path / "b", topics=[TOPIC_TF, TOPIC_TF_STATIC], tf_rate_hz=0))
     assert {t["topic_metadata"]["name"]: t["message_count"] for t in none["topics_with_message_count"]} == \
         {TOPIC_TF: 0, TOPIC_TF_STATIC: 1}
+
+
+def test_clock_rate_as_the_plants(flown, tmp_path):
+    scenario, _, _ = flown
+    n = scenario.n_ticks
+    for rate, every in ((512, 1), (64, 8), (1, 512)):
+        clock = _by_topic(_export(flown, tmp_path / f"c{rate}", topics=[TOPIC_CLOCK], clock_rate_hz=rate))[TOPIC_CLOCK]
+        assert [m.clock.sec * 10**9 + m.clock.nanosec for _, m in clock] == \
+            [round(k / 512 * 1e9) for k in range(0, n, every)], rate
 
 
 def test_subset_decimation_and_zstd(flown, tmp_path):
@@ -279,6 +289,9 @@ def test_bad_requests_fail_clearly(flown, tmp_path):
         export_run(results, 0, tmp_path / "f", attitude_source=src, every=0)
     with pytest.raises(ExportError, match="tf_rate_hz 100 Hz must be 0 .no /tf. or the tick rate 512 Hz divided"):
         export_run(results, 0, tmp_path / "g", attitude_source=src, tf_rate_hz=100.0)
+    for rate in (0, 100.0):        # /clock cannot be left out: every sim-time node needs it
+        with pytest.raises(ExportError, match=f"clock_rate_hz {rate:g} Hz must be the tick rate 512 Hz divided"):
+            export_run(results, 0, tmp_path / "h", attitude_source=src, clock_rate_hz=rate)
     assert not any(tmp_path.iterdir()), "a refused export must not leave a bag behind"
     (tmp_path / "exists").mkdir()
     with pytest.raises(BagWriteError, match="already exists"):

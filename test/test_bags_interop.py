@@ -461,12 +461,12 @@ def test_exported_run_bags_read_completely_everywhere(flown: tuple, tmp_path: Pa
                      custom_data=run_custom_data(runs[0]), **options)
     got = check_all_fields_everywhere(bag)
     n = scenario.n_ticks
-    # one message a tick; /tf every 4th (the plant's 128 Hz), /tf_static once
+    # one message a tick; /tf every 4th (the plant's 128 Hz), /clock every 8th (64 Hz), /tf_static once
     assert {t: len(v) for t, v in got.items()} == {**{t: n for t in ALL_TOPICS}, "/tf": len(range(0, n, 4)),
-                                                   "/tf_static": 1}
+                                                   "/clock": len(range(0, n, 8)), "/tf_static": 1}
     assert listed_types(bag) == TOPIC_TYPES
     want_stamps = [round(k / 512 * 1e9) for k in range(n)]
-    assert [field(m, "clock.sec") * 10**9 + field(m, "clock.nanosec") for m in got["/clock"]] == want_stamps
+    assert [field(m, "clock.sec") * 10**9 + field(m, "clock.nanosec") for m in got["/clock"]] == want_stamps[::8]
     assert all(stamps(got[t]) == want_stamps for t in ALL_TOPICS if t not in ("/clock", "/tf", "/tf_static"))
     run = results.run(0)
     tf = [field(m, "transforms")[0] for m in got["/tf"]]

@@ -400,7 +400,7 @@ def test_plant_watchdog_timeout_is_live_and_start_up_parameters_are_read_only(tm
         assert set_one(Parameter("watchdog_timeout_s", value=0.7)).successful
         assert not set_one(Parameter("watchdog_timeout_s", value=-1.0)).successful   # outside its range
         for name, value in (("mode", "realtime"), ("watchdog_action", "hold"), ("startup_timeout_s", 5.0),
-                            ("tf_rate_hz", 512)):
+                            ("tf_rate_hz", 512), ("clock_rate_hz", 512)):
             res = set_one(Parameter(name, value=value))
             assert not res.successful and "read-only" in res.reason, name
     assert "watchdog timeout now 0.7 s" in output[0] and "Traceback" not in output[0], output[0]
@@ -703,6 +703,8 @@ def test_plant_names_the_node_it_still_waits_for(tmp_path):
     ("plant:\n  ros__parameters:\n    wait_for_nodes: [logger, '']\n", "wait_for_nodes"),
     ("plant:\n  ros__parameters:\n    tf_rate_hz: 100\n",
      "plant: tf_rate_hz: 100 Hz must be 0 (no /tf) or the tick rate 512 Hz divided by a whole number"),
+    ("plant:\n  ros__parameters:\n    clock_rate_hz: 100\n",
+     "plant: clock_rate_hz: 100 Hz must be the tick rate 512 Hz divided by a whole number"),
 ])
 def test_bad_params_file_fails_clearly(tmp_path, text, expect):
     params = tmp_path / "params.yaml"

@@ -27,10 +27,10 @@ from flapping_sil.bags import cdr
 from flapping_sil.bags.writer import BagWriter, qos_profile
 from flapping_sil.engine.results import Results
 from flapping_sil.frames import pitch_to_quaternion
-from flapping_sil.topics import (DYNAMIC_TRANSFORM, FRAME_BASE_LINK, FRAME_IMU, FRAME_ODOM,
+from flapping_sil.topics import (CLOCK_RATE_HZ, DYNAMIC_TRANSFORM, FRAME_BASE_LINK, FRAME_IMU, FRAME_ODOM,
                                  STATIC_TRANSFORMS, TF_RATE_HZ, TF_STATIC_DEPTH, TOPIC_ACTUATOR_STATE, TOPIC_CLOCK,
                                  TOPIC_COMMAND, TOPIC_GROUND_TRUTH, TOPIC_IMU, TOPIC_SETPOINT, TOPIC_STATUS,
-                                 TOPIC_TF, TOPIC_TF_STATIC, tf_depth, tf_every, topic_qos)
+                                 TOPIC_TF, TOPIC_TF_STATIC, clock_every, tf_depth, tf_every, topic_qos)
 
 if TYPE_CHECKING:
     from flapping_sil.engine.batch import RunSpec
@@ -99,7 +99,8 @@ def run_custom_data(run: RunSpec, extra: Mapping[str, Any] | None = None) -> dic
 def export_run(results: Results, index: int, bag: str | Path, *, attitude_source: str,
                topics: Iterable[str] = ALL_TOPICS, compression: str = "zstd",
                custom_data: Mapping[str, str] | None = None, control_rate_hz: float | None = None,
-               every: int = 1, chunk_size: int = 1024 * 1024, tf_rate_hz: float = TF_RATE_HZ) -> Path:
+               every: int = 1, chunk_size: int = 1024 * 1024, tf_rate_hz: float = TF_RATE_HZ,
+               clock_rate_hz: float = CLOCK_RATE_HZ) -> Path:
     """Write run ``index`` of ``results`` to the new bag folder ``bag``; returns its path.
 
     Args:
@@ -118,11 +119,13 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
         chunk_size: MCAP chunk size [bytes].
         tf_rate_hz: /tf on the ticks the plant node sends it at this rate (its
             ``tf_rate_hz``: the tick rate over a whole number; 0 = no /tf message).
+        clock_rate_hz: /clock on the ticks the plant node sends it at this rate (its
+            ``clock_rate_hz``: the tick rate over a whole number).
 
     Raises:
         ExportError: unknown topic or attitude source, run index out of range, a signal
             missing from the results, non-finite values, a command delay the recording
-            cannot represent, non-string custom data, or a /tf rate the plant refuses.
+            cannot represent, non-string custom data, or a /tf or /clock rate the plant refuses.
         flapping_sil.bags.writer.BagWriteError: ``bag`` exists or cannot be written.
     """
     topics = tuple(dict.fromkeys(topics))
@@ -155,6 +158,10 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
         tf_ticks = tf_every(tf_rate_hz, rate)
     except ValueError as exc:
         raise ExportError(f"tf_rate_hz {exc}") from None
+    try:
+        clock_ticks = clock_every(clock_rate_hz, rate)
+    except ValueError as exc:
+        raise ExportError(f"clock_rate_hz {exc}") from None
     run = results.run(int(index))
     run = {name: values[::every] for name, values in run.items()}
     signals = _signals(run, topics, results.names)
@@ -177,7 +184,8 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
         for i, (ns, tick) in enumerate(zip(stamps, ticks)):
             stamp = cdr.stamp(ns)
             for topic, make in makers:              # the graph's order
-                if topic == TOPIC_TF and (not tf_ticks or tick % tf_ticks):
+                if (topic == TOPIC_TF and (not tf_ticks or tick % tf_ticks)) or (topic == TOPIC_CLOCK
+                                                                                  and tick % clock_ticks):
                     continue
                 msg = make(signals, i, stamp, tick, attitude_source)
                 writer.write(topic, cdr.serialize(msg), ns, ns)

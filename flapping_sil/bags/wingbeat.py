@@ -122,7 +122,6 @@ def export_flight(run: WingbeatRun, bag: str | Path, compression: str = "zstd") 
             samples = plant.fly(u)
             for t, x, imu in zip(samples.time, samples.states, samples.imu):
                 t_ns = round(float(t) * 1e9)
-                put(TOPIC_CLOCK, cdr.new("rosgraph_msgs/msg/Clock", clock=cdr.stamp(t_ns)), t_ns)
                 put(TOPIC_IMU, _imu(imu, cdr.stamp(t_ns)), t_ns)
                 put(TOPIC_GROUND_TRUTH, _body_state(run.body(x), cdr.stamp(t_ns)), t_ns)
             sections.append(plant.x.copy())

@@ -1,7 +1,7 @@
 """plant: the flapping-wing dynamics, actuators and IMU; owns sim time.
 
-Lockstep (default): publish /clock, /imu, /ground_truth, /actuator_state for tick k
-(and /tf at ``tf_rate_hz``), wait for the autopilot's command for tick k, integrate to
+Lockstep (default): publish /imu, /ground_truth, /actuator_state for tick k (/clock at
+``clock_rate_hz``, /tf at ``tf_rate_hz``), wait for the autopilot's command for tick k, integrate to
 k+1, repeat, as fast as the graph answers; /tf_static goes out once, at start. Real
 time: the same on the plant's own fixed 512 Hz wall-clock schedule, each step flying the
 command due at its tick if it arrived in time (engine/realtime.py: late commands, command
@@ -88,6 +88,11 @@ class PlantNode(Node):
             description="rate of odom -> base_link on /tf [Hz, sim time]: the tick rate divided by a whole "
                         "number (512, 256, 128, ...), 0 = no /tf (each message costs plant time in lockstep)",
             integer_range=[IntegerRange(from_value=0, to_value=100000, step=1)], read_only=True))
+        self.declare_parameter("clock_rate_hz", topics.CLOCK_RATE_HZ, ParameterDescriptor(
+            description="rate of /clock [Hz, sim time]: the tick rate divided by a whole number (512, 64, ...); "
+                        "the lockstep nodes go by their messages' stamps, /clock only moves their sim-time "
+                        "clocks, and each message costs every use_sim_time node a delivery",
+            integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)], read_only=True))
         self.mode = self.plan.mode
         self.message_driven = True       # spun by nodes/spin.py (real time: on its schedule, due_in/on_due)
         self.wait_for_nodes = common.declare_wait_for_nodes(self)
@@ -110,6 +115,11 @@ class PlantNode(Node):
             self.tf_every = topics.tf_every(self.get_parameter("tf_rate_hz").value, self.plan.settings.control_rate_hz)
         except ValueError as exc:
             raise common.ConfigError(self.get_name(), "tf_rate_hz", str(exc)) from None
+        try:
+            self.clock_every = topics.clock_every(self.get_parameter("clock_rate_hz").value,
+                                                  self.plan.settings.control_rate_hz)
+        except ValueError as exc:
+            raise common.ConfigError(self.get_name(), "clock_rate_hz", str(exc)) from None
         self.frames = topics.Frames.of(self.get_namespace())
         self.add_on_set_parameters_callback(partial(common.set_watchdog_timeout, self))
 
@@ -299,7 +309,7 @@ class PlantNode(Node):
         y, imu = self.side.outputs()
         if self.clock is not None:
             self.clock.report(k)
-        messages = [] if self.clock is not None else [(self.pub_clock, Clock(clock=stamp))]
+        messages = [] if self.clock is not None or k % self.clock_every else [(self.pub_clock, Clock(clock=stamp))]
         messages += [(self.pub_imu, convert.imu_message(imu, stamp, self.frames)),
                     (self.pub_truth, convert.ground_truth_message(y, stamp, self.frames)),
                     (self.pub_joints, convert.actuator_state_message(self.side.x, self.side.plant.state_names, stamp))]

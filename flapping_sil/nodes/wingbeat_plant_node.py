@@ -5,9 +5,11 @@ Lockstep, one exchange per wingbeat (Vejdani et al. §5.2, Clawson et al. 2020 �
 controller acts once per wingbeat): publish the state at the start of wingbeat k on
 ``section_state`` (nav_msgs/Odometry, stamped at the section's sim time), wait for the
 controller's ``actuator_controls`` with tick k (flapping_sil/ActuatorControls, the robot's
-inputs by name), fly the wingbeat, publishing ``/clock``, ``imu`` (sensor_msgs/Imu) and
+inputs by name), fly the wingbeat, publishing ``imu`` (sensor_msgs/Imu) and
 ``ground_truth`` (nav_msgs/Odometry, the 6-DOF state) at every IMU sample through it, then
-the next section, with ``/tf`` (odom → base_link) at every section and ``/tf_static`` once. A command the robot cannot fly (non-finite, out of its domain, the wrong
+the next section, with ``/clock`` and ``/tf`` (odom → base_link) at every section (the
+controller's rate: /clock only moves the nodes' sim-time clocks, each message costs every
+use_sim_time node a delivery) and ``/tf_static`` once. A command the robot cannot fly (non-finite, out of its domain, the wrong
 length or names) is refused with a warning and the last valid one flown again (the trim's
 at the start); no command within ``watchdog_timeout_s`` ends the run (exit code 3). A
 recorder on ``recorder/progress`` holds the plant back, as for the Nimble's plant
@@ -163,7 +165,6 @@ class WingbeatPlantNode(Node):
         samples = self.side.fly(u)
         for t, x, imu in zip(samples.time, samples.states, samples.imu):
             stamp = common.stamp_of_time(float(t))
-            self.pub_clock.publish(Clock(clock=stamp))
             self.pub_imu.publish(convert.imu_message(imu, stamp, self.frames))
             self.pub_truth.publish(convert.body_state_message(self.run.body(x), stamp, self.frames))
         self.gate.section_ns.append(tick_ns_of(self.side.time))
