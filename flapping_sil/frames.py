@@ -139,6 +139,15 @@ def rotation_log(q: np.ndarray) -> np.ndarray:
     return 2.0 * math.atan2(s, q[0]) * q[1:] / s
 
 
+def quaternion_to_euler(q: np.ndarray) -> tuple[float, float, float]:
+    """(roll φ, pitch θ, yaw ψ) of a unit quaternion (qw, qx, qy, qz), ZYX: body-to-world
+    R = Rz(ψ)·Ry(θ)·Rx(φ), θ in [−π/2, π/2] (the motion capture's angles)."""
+    w, i, j, k = (float(c) for c in q)
+    return (math.atan2(2 * (w * i + j * k), 1 - 2 * (i * i + j * j)),
+            math.asin(max(-1.0, min(1.0, 2 * (w * j - k * i)))),
+            math.atan2(2 * (w * k + i * j), 1 - 2 * (j * j + k * k)))
+
+
 def relative_rotation(q: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """Rotation vector, in the reference's body frame, from ``reference`` to ``q``:
     log(reference⁻¹ ⊗ q)."""

@@ -30,7 +30,9 @@ TOPIC_TF_STATIC = "/tf_static"
 #: (flapping_sil/ActuatorControls) a once-per-wingbeat controller answers it with.
 TOPIC_SECTION_STATE = "/section_state"
 TOPIC_ACTUATOR_CONTROLS = "/actuator_controls"
-WINGBEAT_TOPICS = (TOPIC_SECTION_STATE, TOPIC_ACTUATOR_CONTROLS)
+#: The wingbeat robots' set point: the commanded flight velocity (geometry_msgs/TwistStamped).
+TOPIC_VELOCITY_SETPOINT = "/pilot/velocity_setpoint"
+WINGBEAT_TOPICS = (TOPIC_SECTION_STATE, TOPIC_VELOCITY_SETPOINT, TOPIC_ACTUATOR_CONTROLS)
 
 #: Global topics every robot of a domain publishes on (a robot's recorder gets the others' too).
 SHARED_TOPICS = (TOPIC_DIAGNOSTICS, TOPIC_TF, TOPIC_TF_STATIC)

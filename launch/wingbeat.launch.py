@@ -1,11 +1,11 @@
 """A wingbeat-resolved robot's node graph (four-bar robot, RoboBee):
 ros2 launch flapping_sil wingbeat.launch.py scenario:=fourbar_hover
 
-Starts the robot's plant and its once-per-wingbeat controller on one scenario:
+Starts the robot's plant, its pilot and its once-per-wingbeat controller on one scenario:
 ``scenario:=`` a shipped scenario's name (share/flapping_sil/config/scenarios: fourbar_*,
 robobee_*) or a path, ``controller:=`` a controller executable (default
-wingbeat_controller; the contract: section_state in, actuator_controls out,
-docs/messages.md), ``namespace:=`` the graph in that namespace with its /clock remapped into
+wingbeat_controller; the contract: section_state and pilot/velocity_setpoint in,
+actuator_controls out, docs/messages.md), ``namespace:=`` the graph in that namespace with its /clock remapped into
 it, ``bag:=`` adds the logger (the plant's first message then waits for it). Arguments are
 checked before a node starts (flapping_sil/cli/wingbeat_launch.py); a node that fails stops
 the graph and ros2 launch exits 1.
@@ -34,7 +34,7 @@ def generate_launch_description() -> LaunchDescription:
     scenarios = ", ".join(wingbeat.shipped(share / "config" / "scenarios"))
     descriptions = {
         "scenario": ("fourbar_hover", f"a shipped scenario's name ({scenarios}) or a path to one"),
-        "controller": ("wingbeat_controller", "controller executable (section_state in, actuator_controls out)"),
+        "controller": ("wingbeat_controller", "controller executable (section_state, pilot/velocity_setpoint in; actuator_controls out)"),
         "namespace": ("/", "namespace of every node (its topics and /clock move there), e.g. /fourbar1"),
         "bag": ("", "record the graph's topics to this bag folder (must not exist); empty: no logger"),
     }

@@ -110,3 +110,19 @@ def test_tf_rate_must_be_a_whole_divisor_of_the_tick_rate():
         with pytest.raises(ValueError, match="Hz must be 0 .no /tf. or the tick rate 512 Hz divided by a whole number"):
             topics.tf_every(bad, 512.0)
     assert topics.tf_depth(4) == 1024 and topics.tf_depth(1) == 4096 and topics.tf_depth(512) == 100
+
+
+def test_the_motion_captures_euler_angles_are_the_zyx_angles_of_the_quaternion():
+    """frames.quaternion_to_euler (the wingbeat mocap's pose): R = Rz(ψ)·Ry(θ)·Rx(φ) built
+    from the angles gives the quaternion back, and each single rotation reads as itself."""
+    from flapping_sil.frames import quaternion_multiply, quaternion_to_euler
+
+    def axis(angle, i):
+        q = np.zeros(4)
+        q[0], q[1 + i] = math.cos(angle / 2), math.sin(angle / 2)
+        return q
+
+    for roll, pitch, yaw in ((0.3, -0.2, 1.1), (-2.5, 1.2, -3.0), (0.0, 0.5, 0.0)):
+        q = quaternion_multiply(quaternion_multiply(axis(yaw, 2), axis(pitch, 1)), axis(roll, 0))
+        np.testing.assert_allclose(quaternion_to_euler(q), (roll, pitch, yaw), atol=1e-12)
+    np.testing.assert_allclose(quaternion_to_euler(axis(0.7, 0)), (0.7, 0.0, 0.0), atol=1e-15)

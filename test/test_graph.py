@@ -137,6 +137,7 @@ def test_node_graph_matches_the_batch_engine(tmp_path, recorder):
     for topic, (_, _, per_tick) in TOPICS.items():
         if per_tick:
             assert counts.get(topic) == n, (topic, counts.get(topic))
+    assert counts[topics.TOPIC_CLOCK] == len(range(0, n, 8))          # the plant's clock_rate_hz, 64 Hz
     assert counts[topics.TOPIC_MOCAP] > 0.9 * n / 512 * 200 * 0.98
     assert recorded_cmd == recorder.commands
 

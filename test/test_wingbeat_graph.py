@@ -20,6 +20,7 @@ import rclpy
 from nav_msgs.msg import Odometry
 
 from flapping_sil import topics
+from flapping_sil.bags import cdr
 from flapping_sil.bags.reader import iter_raw
 from flapping_sil.bags.wingbeat import compare_flights, export_flight, read_flight
 from flapping_sil.cli.graph import run_wingbeat_graph
@@ -35,7 +36,7 @@ SCENARIOS = ROOT / "config" / "scenarios"
 
 def short(tmp_path: Path, name: str, wingbeats: int) -> Path:
     text = (SCENARIOS / name).read_text()
-    for n in (40, 60, 120):
+    for n in (40, 60, 120, 260):
         text = text.replace(f"wingbeats: {n}", f"wingbeats: {wingbeats}")
     path = tmp_path / name
     path.write_text(text)
@@ -52,6 +53,7 @@ def by_topic(bag: Path) -> dict[str, list[bytes]]:
 @pytest.mark.parametrize("scenario, wingbeats, imu_per_wingbeat", [
     ("fourbar_perturbation_nose_down.yaml", 12, 60),     # 10 samples in each of six pieces
     ("robobee_perturbation_nose_down.yaml", 6, 8),       # one per control tick
+    ("robobee_turn.yaml", 24, 8),                        # hover, then forward flight from wingbeat 20
 ])
 def test_the_recorded_graph_flight_is_the_batch_flight(tmp_path, scenario, wingbeats, imu_per_wingbeat):
     path = short(tmp_path, scenario, wingbeats)
@@ -67,7 +69,13 @@ def test_the_recorded_graph_flight_is_the_batch_flight(tmp_path, scenario, wingb
     exported = tmp_path / "exported"
     export_flight(run, exported)
     graph, offline = by_topic(bag), by_topic(exported)
-    assert set(graph) == {"/clock", "/imu", "/ground_truth", "/section_state", "/actuator_controls", "/tf", "/tf_static"}
+    assert set(graph) == {"/clock", "/imu", "/ground_truth", "/mocap/odometry", "/section_state",
+                          "/pilot/velocity_setpoint", "/actuator_controls", "/tf", "/tf_static"}
+    # the motion capture at its rate, less its dropouts (1 % in bursts of 3)
+    end = cdr.deserialize(graph["/clock"][-1], "rosgraph_msgs/msg/Clock").clock      # the last section's time
+    duration = end.sec + end.nanosec * 1e-9
+    assert 0.9 * duration * run.mocap.rate_hz < len(graph["/mocap/odometry"]) <= duration * run.mocap.rate_hz + 1
+    assert len(graph["/pilot/velocity_setpoint"]) == wingbeats and len(graph["/clock"]) == wingbeats + 1
     assert len(graph["/tf"]) == wingbeats + 1 and len(graph["/tf_static"]) == 1
     for topic, messages in offline.items():
         assert graph[topic] == messages, topic
@@ -159,6 +167,8 @@ def test_the_plant_refuses_bad_commands_and_ends_when_the_controller_falls_silen
     try:
         pub = node.create_publisher(ActuatorControls, "actuator_controls", common.LOCKSTEP_QOS)
         node.create_subscription(Odometry, "section_state", lambda m: sections.append(m), common.LOCKSTEP_QOS)
+        node.create_subscription(Odometry, "section_state", lambda m: None, common.LOCKSTEP_QOS)   # a pilot
+        node.create_subscription(Odometry, "ground_truth", lambda m: None, common.LOCKSTEP_QOS)    # a mocap
         answered = 0
         deadline = time.monotonic() + 90
         while proc.poll() is None and time.monotonic() < deadline:
@@ -200,7 +210,7 @@ def test_the_topics_are_relative_and_lockstep():
 
 # -- wingbeat.launch.py's argument checks (flapping_sil/cli/wingbeat_launch.py), without `launch`
 EXECUTABLES = ("autopilot", "flapping-sil", "logger", "mocap", "pilot", "plant", "replay", "scheduled_pd",
-               "wingbeat_controller", "wingbeat_plant")
+               "wingbeat_controller", "wingbeat_mocap", "wingbeat_pilot", "wingbeat_plant")
 
 
 def launch_args(**given: str) -> dict[str, str]:
@@ -219,9 +229,11 @@ def test_the_wingbeat_launch_resolves_its_nodes(tmp_path):
     assert config.summary() == f"flying fourbar_hover (fourbar, 40 wingbeats), controller wingbeat_controller, " \
                                f"namespace /fb1, recording to {tmp_path / 'rec'}"
     nodes = config.nodes()
-    assert [(e, n) for e, n, _ in nodes] == [("wingbeat_plant", "plant"), ("wingbeat_controller", "controller"),
+    assert [(e, n) for e, n, _ in nodes] == [("wingbeat_plant", "plant"), ("wingbeat_mocap", "mocap"),
+                                             ("wingbeat_pilot", "pilot"), ("wingbeat_controller", "controller"),
                                              ("logger", "logger")]
-    assert nodes[0][2]["wait_for_nodes"] == ["logger"] and "section_state" in nodes[2][2]["topics"]
+    assert nodes[0][2]["wait_for_nodes"] == nodes[1][2]["wait_for_nodes"] == ["logger"]
+    assert {"section_state", "pilot/velocity_setpoint", "mocap/odometry"} <= set(nodes[4][2]["topics"])
     bee = wingbeat_launch.resolve(launch_args(scenario="robobee_hover"), SCENARIOS, EXECUTABLES, tmp_path)
     assert (bee.robot, bee.wingbeats, bee.bag) == ("robobee", 60, None)
 

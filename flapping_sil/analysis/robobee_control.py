@@ -124,13 +124,12 @@ def design_regulator(model: rb.RoboBeeModel, set_point: SetPoint,
         raise DesignError(f"the regulator leaves |λ| = {np.max(np.abs(eig_closed)):.4f} on the whole wingbeat map")
 
     stroke = [names.index(n) for n in STROKE_COORDINATES]
-    climb = math.radians(set_point.climb_deg)
     body_star = body_coordinates(set_point.state, set_point.state[rb.S_QW:rb.S_QZ + 1])
     u_min, u_max = _input_bounds(model, set_point.cmd)
     gains = RegulatorGains(
         u_star=set_point.cmd.copy(), body_star=body_star,
         attitude_star=set_point.state[rb.S_QW:rb.S_QZ + 1].copy(),
-        velocity_world=set_point.speed * np.array([math.cos(climb), 0.0, math.sin(climb)]),
+        velocity_world=set_point.velocity_world,
         gain=gain, stroke_a=a[np.ix_(stroke, stroke)], stroke_b=b[stroke], period=period,
         u_min=u_min, u_max=u_max)
     return Design(gains, eig_closed, eig_open)

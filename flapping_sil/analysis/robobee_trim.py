@@ -30,12 +30,12 @@ from scipy.optimize import least_squares
 from flapping_sil.analysis.periodic import wingbeat_map
 from flapping_sil.analysis.robobee_clamped import clamped_wingbeat
 from flapping_sil.analysis.wingbeat import flow
-from flapping_sil.frames import relative_rotation
+from flapping_sil.frames import quaternion_to_euler, relative_rotation
 from flapping_sil.models import robobee as rb
 from flapping_sil.models.plant import Plant
 
-__all__ = ["SetPoint", "TrimError", "longitudinal_set_point", "lateral_set_point", "hover_set_point",
-           "DEFAULT_STEPS_PER_PERIOD"]
+__all__ = ["DIRECTIONS", "SetPoint", "TrimError", "flight_velocity", "longitudinal_set_point", "lateral_set_point",
+           "hover_set_point", "set_point_of_velocity", "DEFAULT_STEPS_PER_PERIOD"]
 
 FloatArray = NDArray[np.float64]
 
@@ -65,6 +65,44 @@ class SetPoint:
 
     def within_envelope(self, stroke_limit_deg: float) -> bool:
         return self.max_stroke_deg <= stroke_limit_deg
+
+    @property
+    def velocity_world(self) -> FloatArray:
+        """The commanded flight velocity in the world frame (:func:`flight_velocity`)."""
+        return flight_velocity(self.speed, self.climb_deg, self.direction)
+
+
+#: The directions of flight a set point can have: along body (and world) x or y.
+DIRECTIONS = ("longitudinal", "lateral")
+
+
+def flight_velocity(speed: float, climb_deg: float, direction: str) -> FloatArray:
+    """The flight velocity of a set point in the world frame (ENU, heading along world x):
+    V* along x (longitudinal) or y (lateral), climbing at γ* (Eq. 47, 51-54)."""
+    if direction not in DIRECTIONS:
+        raise ValueError(f"direction {direction!r} is not one of {', '.join(DIRECTIONS)}")
+    climb = math.radians(climb_deg)
+    horizontal = np.array([1.0, 0.0, 0.0]) if direction == "longitudinal" else np.array([0.0, 1.0, 0.0])
+    return speed * (math.cos(climb) * horizontal + np.array([0.0, 0.0, math.sin(climb)]))
+
+
+def set_point_of_velocity(model: rb.RoboBeeModel, velocity: FloatArray, guess: SetPoint | None = None) -> SetPoint:
+    """The set point that flies at the world ``velocity`` (the inverse of
+    :func:`flight_velocity`): along +x or +y, climbing or descending at any angle; another
+    horizontal direction is no set point of this map (ValueError), nor is a trim the solver
+    does not find (TrimError)."""
+    vx, vy, vz = (float(v) for v in velocity)
+    if not all(math.isfinite(v) for v in (vx, vy, vz)):
+        raise ValueError(f"velocity {[vx, vy, vz]} is not finite")
+    if vx < 0.0 or vy < 0.0 or (vx != 0.0 and vy != 0.0):
+        raise ValueError(f"velocity {[vx, vy, vz]} m/s: the trim map holds flight along +x (longitudinal) or +y "
+                         "(lateral), at any climb angle, without yawing")
+    horizontal = vx if vx != 0.0 else vy
+    speed = math.hypot(horizontal, vz)
+    climb_deg = math.degrees(math.atan2(vz, horizontal)) if speed > 0.0 else 0.0
+    if vy != 0.0:
+        return lateral_set_point(model, speed, climb_deg, guess=guess)
+    return longitudinal_set_point(model, speed, climb_deg, guess=guess)
 
 
 def _pitch_quaternion(theta: float) -> tuple[float, float, float, float]:
@@ -243,13 +281,6 @@ def _lateral_residual(z: FloatArray, plant: Plant, model: rb.RoboBeeModel, speed
     return np.array(res)
 
 
-def _euler(q: FloatArray) -> tuple[float, float, float]:
-    w, i, j, k = q
-    return (math.atan2(2 * (w * i + j * k), 1 - 2 * (i * i + j * j)),
-            math.asin(max(-1.0, min(1.0, 2 * (w * j - k * i)))),
-            math.atan2(2 * (w * k + i * j), 1 - 2 * (j * j + k * k)))
-
-
 def lateral_set_point(model: rb.RoboBeeModel, speed: float, climb_deg: float = 0.0,
                       guess: SetPoint | None = None,
                       steps_per_period: int = DEFAULT_STEPS_PER_PERIOD,
@@ -266,7 +297,7 @@ def lateral_set_point(model: rb.RoboBeeModel, speed: float, climb_deg: float = 0
     steps = steps_per_period
     start = guess if guess is not None else hover_set_point(model, steps)
     x = start.state
-    roll, pitch, yaw = _euler(x[rb.S_QW:rb.S_QZ + 1])
+    roll, pitch, yaw = quaternion_to_euler(x[rb.S_QW:rb.S_QZ + 1])
     z0 = np.concatenate([[x[i] for i in _WINGS], [roll, pitch, yaw], [x[i] for i in _BODY],
                          [start.cmd[rb.U_A], start.cmd[rb.U_R]]])
     if start.direction != "lateral" or start.speed == 0.0:

@@ -21,7 +21,7 @@ angle is a neutral direction the regulator leaves alone and u_y stays at its tri
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,8 +31,8 @@ from flapping_sil.autopilot.gains_file import NpzRecord
 from flapping_sil.frames import relative_rotation_kernel
 from flapping_sil.models import robobee as rb
 
-__all__ = ["BODY_COORDINATES", "STROKE_COORDINATES", "RegulatorGains", "WingbeatRegulator", "body_coordinates",
-           "body_coordinates_kernel", "regulator_kernel"]
+__all__ = ["BODY_COORDINATES", "STROKE_COORDINATES", "RegulatorGains", "ScheduledRegulator", "WingbeatRegulator",
+           "body_coordinates", "body_coordinates_kernel", "regulator_kernel"]
 
 FloatArray = NDArray[np.float64]
 
@@ -137,6 +137,19 @@ class WingbeatRegulator:
         ref[:3] += k * self.gains.period * self.gains.velocity_world
         return ref
 
+    def switch_to(self, gains: RegulatorGains) -> None:
+        """Regulate around another set point from the wingbeat that starts now: its moving
+        reference point continues from where the current one is (no jump in the position
+        error), the stroke deviation carries over (the wings' actuator state is the same;
+        the offset between the two orbits' periodic strokes decays with the stroke's own
+        modes, 4x per wingbeat, docs/robobee.md §9)."""
+        if gains.period != self.gains.period:
+            raise ValueError(f"a set point of period {gains.period} s cannot follow one of {self.gains.period} s")
+        anchor = self.reference(self.k)[:3] - self.k * gains.period * gains.velocity_world
+        body_star = gains.body_star.copy()
+        body_star[:3] = anchor
+        self.gains = replace(gains, body_star=body_star)
+
     def step(self, body: FloatArray) -> FloatArray:
         """Input u_k for the wingbeat that starts now, from the measured body coordinates
         (BODY_COORDINATES order; position in the world frame, roll/pitch as the body
@@ -150,3 +163,21 @@ class WingbeatRegulator:
                          g.u_min, g.u_max, self.k, body, self.stroke, u)
         self.k += 1
         return u
+
+
+class ScheduledRegulator:
+    """The regulator around whichever set point is commanded: each wingbeat takes the
+    commanded set point's gains (from the trim map: one design per set point) and, when
+    they change, switches to them (:meth:`WingbeatRegulator.switch_to`)."""
+
+    def __init__(self, first: RegulatorGains) -> None:
+        self.regulator = WingbeatRegulator(first)
+        self.commanded = first
+
+    def step(self, x: FloatArray, gains: RegulatorGains) -> FloatArray:
+        """Input for the wingbeat that starts at the RoboBee state ``x`` (only its body
+        states are read) with ``gains`` commanded."""
+        if gains is not self.commanded:
+            self.regulator.switch_to(gains)
+            self.commanded = gains
+        return self.regulator.step(body_coordinates(x, self.regulator.gains.attitude_star))

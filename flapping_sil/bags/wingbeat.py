@@ -3,10 +3,12 @@
 read back.
 
 :func:`export_flight` flies a run (flapping_sil.engine.wingbeat_run.WingbeatRun) with the
-graph's own parts — the robot's plant side and its once-per-wingbeat controller, which sees
-only the body at each section — and writes what the plant and controller nodes publish,
+graph's own parts — the robot's plant side, its pilot and its once-per-wingbeat controller,
+which sees only the body and the set point at each section, and its motion capture — and
+writes what the plant, mocap, pilot and controller nodes publish,
 in their order and with their stamps: ``/clock``, ``/imu``, ``/ground_truth``,
-``/section_state``, ``/actuator_controls``, ``/tf`` and ``/tf_static``. :func:`read_flight` takes the sections
+``/mocap/odometry``, ``/section_state``, ``/pilot/velocity_setpoint``,
+``/actuator_controls``, ``/tf`` and ``/tf_static``. :func:`read_flight` takes the sections
 (body states) and commands back out of any such bag (a graph recording or an export) with
 the bag's own schemas, so two flights compare number for number (:func:`compare_flights`).
 """
@@ -23,10 +25,13 @@ from flapping_sil.bags import cdr
 from flapping_sil.bags.export import tf_static_message
 from flapping_sil.bags.reader import BagError, iter_decoded
 from flapping_sil.bags.writer import BagWriter, qos_profile
-from flapping_sil.engine.wingbeat_run import BODY_STATES, WingbeatFlight, WingbeatRun
-from flapping_sil.topics import (DYNAMIC_TRANSFORM, FRAME_BASE_LINK, FRAME_IMU, FRAME_ODOM, TF_RATE_HZ, TF_STATIC_DEPTH,
-                                 TOPIC_ACTUATOR_CONTROLS, TOPIC_CLOCK, TOPIC_GROUND_TRUTH, TOPIC_IMU, TOPIC_SECTION_STATE,
-                                 TOPIC_TF, TOPIC_TF_STATIC, in_namespace, tf_depth, tf_every, topic_qos)
+from flapping_sil.engine.wingbeat_run import BODY_STATES, WingbeatFlight, WingbeatRun, mocap_pose
+from flapping_sil.sensors import mocap as mocap_mod
+from flapping_sil.topics import (DYNAMIC_TRANSFORM, FRAME_BASE_LINK, FRAME_IMU, FRAME_MOCAP, FRAME_ODOM, TF_RATE_HZ,
+                                 TF_STATIC_DEPTH, TOPIC_ACTUATOR_CONTROLS, TOPIC_CLOCK, TOPIC_GROUND_TRUTH, TOPIC_IMU,
+                                 TOPIC_MOCAP, TOPIC_SECTION_STATE,
+                                 TOPIC_TF, TOPIC_TF_STATIC, TOPIC_VELOCITY_SETPOINT, in_namespace, tf_depth, tf_every,
+                                 topic_qos)
 
 __all__ = ["FlightDifference", "TOPIC_TYPES", "compare_flights", "export_flight", "read_flight"]
 
@@ -34,7 +39,9 @@ TOPIC_TYPES = {
     TOPIC_CLOCK: "rosgraph_msgs/msg/Clock",
     TOPIC_IMU: "sensor_msgs/msg/Imu",
     TOPIC_GROUND_TRUTH: "nav_msgs/msg/Odometry",
+    TOPIC_MOCAP: "nav_msgs/msg/Odometry",
     TOPIC_SECTION_STATE: "nav_msgs/msg/Odometry",
+    TOPIC_VELOCITY_SETPOINT: "geometry_msgs/msg/TwistStamped",
     TOPIC_ACTUATOR_CONTROLS: "flapping_sil/msg/ActuatorControls",
     TOPIC_TF: "tf2_msgs/msg/TFMessage",
     TOPIC_TF_STATIC: "tf2_msgs/msg/TFMessage",
@@ -46,6 +53,33 @@ _QOS = {TOPIC_TF: qos_profile(depth=tf_depth(tf_every(TF_RATE_HZ, 512.0))),
 
 def _vector3(v: np.ndarray) -> Any:
     return cdr.new("geometry_msgs/msg/Vector3", x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+def _mocap(sample: mocap_mod.MocapSample, params: mocap_mod.MocapParams, stamp: Any) -> Any:
+    """nodes.convert.mocap_message, without rclpy: pose in mocap, its covariance from the
+    noise model, twist unknown."""
+    m = sample.measurement
+    pose = cdr.new("geometry_msgs/msg/Pose",
+                   position=cdr.new("geometry_msgs/msg/Point", **{a: float(m[mocap_mod.MOCAP_OUT_X + i])
+                                                                 for i, a in enumerate("xyz")}),
+                   orientation=cdr.new("geometry_msgs/msg/Quaternion", **{a: float(m[mocap_mod.MOCAP_OUT_QX + i])
+                                                                          for i, a in enumerate("xyzw")}))
+    cov = np.zeros(36)
+    cov[[0, 7, 14]] = params.position_noise_std ** 2
+    cov[[21, 28, 35]] = params.attitude_noise_std ** 2
+    twist_cov = np.zeros(36)
+    twist_cov[0] = -1.0
+    return cdr.new("nav_msgs/msg/Odometry", header=cdr.new("std_msgs/msg/Header", stamp=stamp, frame_id=FRAME_MOCAP),
+                   child_frame_id=FRAME_BASE_LINK, pose=cdr.new("geometry_msgs/msg/PoseWithCovariance", pose=pose,
+                                                                covariance=cov),
+                   twist=cdr.new("geometry_msgs/msg/TwistWithCovariance", covariance=twist_cov))
+
+
+def _velocity_setpoint(v: np.ndarray, stamp: Any) -> Any:
+    """nodes.convert.velocity_setpoint_message, without rclpy."""
+    return cdr.new("geometry_msgs/msg/TwistStamped", header=cdr.new("std_msgs/msg/Header", stamp=stamp,
+                                                                    frame_id=FRAME_ODOM),
+                   twist=cdr.new("geometry_msgs/msg/Twist", linear=_vector3(v), angular=_vector3(np.zeros(3))))
 
 
 def _body_state(x: np.ndarray, stamp: Any) -> Any:
@@ -100,20 +134,33 @@ def export_flight(run: WingbeatRun, bag: str | Path, compression: str = "zstd") 
     def put(topic: str, msg: Any, ns: int) -> None:
         writer.write(topic, cdr.serialize(msg), ns, ns)
 
+    mocap = mocap_mod.MocapStream(run.mocap, np.random.default_rng(run.mocap_seed))
+
+    def truth(x: np.ndarray, ns: int) -> None:
+        """Ground truth, and what the mocap node makes of it (its time as the node reads the stamp)."""
+        put(TOPIC_GROUND_TRUTH, _body_state(run.body(x), cdr.stamp(ns)), ns)
+        for sample in mocap.push(ns // 1_000_000_000 + (ns % 1_000_000_000) * 1e-9, mocap_pose(run.body(x))):
+            exposure_ns = round(sample.exposure_time * 1e9)
+            put(TOPIC_MOCAP, _mocap(sample, run.mocap, cdr.stamp(exposure_ns)), exposure_ns)
+
     def section() -> int:
         ns = round(plant.time * 1e9)
         put(TOPIC_CLOCK, cdr.new("rosgraph_msgs/msg/Clock", clock=cdr.stamp(ns)), ns)
         if plant.k == 0:
-            put(TOPIC_GROUND_TRUTH, _body_state(run.body(plant.x), cdr.stamp(ns)), ns)
+            truth(plant.x, ns)
         put(TOPIC_TF, _tf(run.body(plant.x), cdr.stamp(ns)), ns)
         put(TOPIC_SECTION_STATE, _body_state(run.body(plant.x), cdr.stamp(ns)), ns)
         return ns
 
     try:
         put(TOPIC_TF_STATIC, tf_static_message(cdr.stamp(0)), 0)
+        # the pilot runs one wingbeat ahead: wingbeat 0's set point at the start, k+1's at section k
+        put(TOPIC_VELOCITY_SETPOINT, _velocity_setpoint(run.set_point_at(0), cdr.stamp(0)), 0)
         ns = section()
         for k in range(run.wingbeats):
-            u = controller.step(run.body(plant.x))
+            if k + 1 < run.wingbeats:
+                put(TOPIC_VELOCITY_SETPOINT, _velocity_setpoint(run.set_point_at(k + 1), cdr.stamp(ns)), ns)
+            u = controller.step(run.body(plant.x), run.set_point_at(k))
             inputs.append(u)
             put(TOPIC_ACTUATOR_CONTROLS, cdr.new(
                 "flapping_sil/msg/ActuatorControls",
@@ -123,7 +170,7 @@ def export_flight(run: WingbeatRun, bag: str | Path, compression: str = "zstd") 
             for t, x, imu in zip(samples.time, samples.states, samples.imu):
                 t_ns = round(float(t) * 1e9)
                 put(TOPIC_IMU, _imu(imu, cdr.stamp(t_ns)), t_ns)
-                put(TOPIC_GROUND_TRUTH, _body_state(run.body(x), cdr.stamp(t_ns)), t_ns)
+                truth(x, t_ns)
             sections.append(plant.x.copy())
             ns = section()
     finally:

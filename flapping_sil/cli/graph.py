@@ -137,21 +137,25 @@ def run_graph(scenario: Path, run: int = 0, node_params: dict[str, list[str]] | 
 
 #: A wingbeat-resolved robot's graph (four-bar, RoboBee): plant first (the run ends with it).
 WINGBEAT_NODES = (("plant", "flapping_sil.nodes.wingbeat_plant_node"),
+                  ("mocap", "flapping_sil.nodes.wingbeat_mocap_node"),
+                  ("pilot", "flapping_sil.nodes.wingbeat_pilot_node"),
                   ("controller", "flapping_sil.nodes.wingbeat_controller_node"))
 #: What such a graph's logger records (relative: they move with the namespace).
-WINGBEAT_RECORDED = ("clock", "imu", "ground_truth", "section_state", "actuator_controls", "/tf", "/tf_static")
+WINGBEAT_RECORDED = ("clock", "imu", "ground_truth", "mocap/odometry", "section_state", "pilot/velocity_setpoint",
+                     "actuator_controls", "/tf", "/tf_static")
 
 
 def run_wingbeat_graph(scenario: Path, node_params: dict[str, list[str]] | None = None, controller: str | None = None,
                       bag: Path | None = None, grace_s: float = 10.0, log=sys.stdout, namespace: str = "/",
                       keep_flying_unrecorded: bool = False) -> int:
-    """Fly a wingbeat-resolved robot's scenario through its node graph (plant,
+    """Fly a wingbeat-resolved robot's scenario through its node graph (plant, mocap, pilot,
     once-per-wingbeat controller, with ``bag`` a logger); the exit rules of :func:`run_graph`.
     ``controller`` replaces the controller node by another module (same topics:
-    section_state in, actuator_controls out)."""
-    unknown = set(node_params or {}) - {"plant", "controller", "logger"}
+    section_state and pilot/velocity_setpoint in, actuator_controls out)."""
+    unknown = set(node_params or {}) - {name for name, _ in WINGBEAT_NODES} - {"logger"}
     if unknown:
-        raise ValueError(f"--param for node {sorted(unknown)[0]!r}: this graph has plant, controller and logger")
+        raise ValueError(f"--param for node {sorted(unknown)[0]!r}: this graph has "
+                         f"{', '.join(name for name, _ in WINGBEAT_NODES)} and logger")
     ns_args = namespace_args(namespace)
     node_params = dict(node_params or {})
     nodes = [(n, controller if n == "controller" and controller else m) for n, m in WINGBEAT_NODES]
@@ -162,9 +166,8 @@ def run_wingbeat_graph(scenario: Path, node_params: dict[str, list[str]] | None 
             logger_params += ["-p", assignment]
         commands.append(("logger", [sys.executable, "-m", "flapping_sil.nodes.logger_node", "--ros-args", *ns_args,
                                     *logger_params], "logger", False))
-        for name in ("plant", "controller"):
-            node_params[name] = ["wait_for_nodes:=[logger]", *node_params.get(name, [])] if name == "plant" \
-                else node_params.get(name, [])
+        for name in ("plant", "mocap"):         # their first messages wait for the recorder
+            node_params[name] = ["wait_for_nodes:=[logger]", *node_params.get(name, [])]
     for name, module in nodes:
         extra = [*ns_args, "-p", f"scenario:={scenario.resolve()}"]
         for assignment in node_params.get(name, []):

@@ -25,7 +25,8 @@ from flapping_sil.topics import MODES  # the graph's modes, set on every node
 ARGUMENTS = ("scenario", "run", "mode", "controller", "namespace", "bag", "params_file")
 #: The graph's other roles: executables of the package that are no controller.
 NOT_CONTROLLERS = frozenset({"plant", "mocap", "pilot", "logger", "replay", "flapping-sil", "clock",
-                             "wingbeat_plant", "wingbeat_controller"})
+                             "wingbeat_plant", "wingbeat_mocap", "wingbeat_pilot",
+                             "wingbeat_controller"})
 #: The nodes of a graph, the plant first (the run is the plant's); the controller runs as "autopilot".
 GRAPH_NODES = ("plant", "mocap", "pilot", "autopilot")
 

@@ -16,7 +16,7 @@ LAUNCH_FILE = "wingbeat.launch.py"
 ARGUMENTS = ("scenario", "controller", "namespace", "bag")
 #: Executables of the package that are no wingbeat controller.
 NOT_WINGBEAT_CONTROLLERS = frozenset({"plant", "mocap", "pilot", "autopilot", "scheduled_pd", "logger", "replay",
-                                      "clock", "flapping-sil", "wingbeat_plant"})
+                                      "clock", "flapping-sil", "wingbeat_plant", "wingbeat_pilot", "wingbeat_mocap"})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,6 +38,8 @@ class WingbeatLaunch:
         """(executable, node name, parameters) of every node, the plant first."""
         waits = {"wait_for_nodes": ["logger"]} if self.bag else {}
         nodes = [("wingbeat_plant", "plant", {"scenario": str(self.scenario), **waits}),
+                 ("wingbeat_mocap", "mocap", {"scenario": str(self.scenario), **waits}),
+                 ("wingbeat_pilot", "pilot", {"scenario": str(self.scenario)}),
                  (self.controller, "controller", {"scenario": str(self.scenario)})]
         if self.bag:
             nodes.append(("logger", "logger", {"bag": str(self.bag), "topics": list(WINGBEAT_RECORDED)}))

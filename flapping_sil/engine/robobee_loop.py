@@ -12,13 +12,14 @@ equals :func:`fly_regulated` from the same start, bit for bit.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from flapping_sil.autopilot.robobee_regulator import (
-    RegulatorGains, WingbeatRegulator, body_coordinates, body_coordinates_kernel, regulator_kernel,
+    RegulatorGains, ScheduledRegulator, body_coordinates_kernel, regulator_kernel,
 )
 from flapping_sil.engine.wingbeat_run import WingbeatSamples
 from flapping_sil.models import robobee as rb
@@ -43,9 +44,12 @@ class RegulatedFlight:
 
 
 def fly_regulated(model: rb.RoboBeeModel, gains: RegulatorGains, x0: FloatArray, wingbeats: int,
-                  ticks_per_wingbeat: int = 8, steps_per_wingbeat: int = 200) -> RegulatedFlight:
+                  ticks_per_wingbeat: int = 8, steps_per_wingbeat: int = 200,
+                  schedule: Callable[[int], RegulatorGains] | None = None) -> RegulatedFlight:
     """Fly ``wingbeats`` wingbeats from ``x0`` (drive phase 0) under the regulator, with
-    truth feedback at the start of each wingbeat."""
+    truth feedback at the start of each wingbeat: around ``gains``' set point, or around
+    the set point ``schedule(k)`` commands for wingbeat k (ScheduledRegulator; ``gains``
+    those of wingbeat 0)."""
     if steps_per_wingbeat % ticks_per_wingbeat:
         raise ValueError(f"{steps_per_wingbeat} RK4 steps per wingbeat do not divide into {ticks_per_wingbeat} ticks")
     plant = rb.RoboBeePlant(model)
@@ -58,9 +62,9 @@ def fly_regulated(model: rb.RoboBeeModel, gains: RegulatorGains, x0: FloatArray,
     states = np.empty((n + 1, plant.n_state))
     states[0] = x
     inputs = np.empty((wingbeats, 4))
-    regulator = WingbeatRegulator(gains)
+    regulator = ScheduledRegulator(gains)
     for k in range(wingbeats):
-        u = regulator.step(body_coordinates(x, gains.attitude_star))
+        u = regulator.step(x, gains if schedule is None else schedule(k))
         inputs[k] = u
         for j in range(ticks_per_wingbeat):
             plant.step(x, u, plant.params, tick, n_sub, work, y)

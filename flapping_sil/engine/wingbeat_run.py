@@ -2,7 +2,8 @@
 the robot (the four-bar robot, the RoboBee).
 
 Such a robot's controller acts once per wingbeat, on the body's state at the wingbeat's
-start (the Poincaré section), and sends one command vector for the whole wingbeat
+start (the Poincaré section) and the pilot's set point for it (the commanded flight
+velocity), and sends one command vector for the whole wingbeat
 (flapping_sil/ActuatorControls, docs/messages.md). A robot brings a scenario loader
 (flapping_sil/robots/) that returns a :class:`WingbeatRun`: its plant side (the body through one wingbeat under a
 command, measured by its IMU), its controller, its command check and its batch loop. The
@@ -20,10 +21,14 @@ from typing import Callable, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from flapping_sil.config import ConfigError, load_yaml
+from flapping_sil.config import ConfigError, build, load_yaml, param
+from flapping_sil.frames import quaternion_to_euler
+from flapping_sil.paths import resolve
+from flapping_sil.sensors.mocap import MocapParams, load_mocap_params
 
-__all__ = ["BODY_STATES", "Controller", "PlantSide", "ROBOTS", "ScenarioFile", "WingbeatFlight", "WingbeatRun",
-           "WingbeatSamples", "fly_parts", "load_wingbeat_run", "read_scenario", "scenario_robot"]
+__all__ = ["BODY_STATES", "Controller", "MocapSpec", "PlantSide", "ROBOTS", "ScenarioFile", "WingbeatFlight",
+           "WingbeatRun", "WingbeatSamples", "fly_parts", "load_wingbeat_run", "mocap_pose", "read_mocap",
+           "read_scenario", "scenario_robot"]
 
 FloatArray = NDArray[np.float64]
 
@@ -64,8 +69,10 @@ class PlantSide(Protocol):
 
 
 class Controller(Protocol):
-    def step(self, body: FloatArray) -> FloatArray:
-        """The command for the wingbeat that starts at the body state ``body`` (13 states)."""
+    def step(self, body: FloatArray, set_point: FloatArray) -> FloatArray:
+        """The command for the wingbeat that starts at the body state ``body`` (13 states)
+        with the flight velocity ``set_point`` commanded (world frame, m/s; ValueError if
+        the robot cannot fly it)."""
 
 
 @dataclass(frozen=True)
@@ -81,9 +88,13 @@ class WingbeatRun:
     trim_command: FloatArray                          # flown when a command is refused before any valid one
     make_plant: Callable[[], PlantSide]
     make_controller: Callable[[str | None], Controller]   # a saved gains file, or None: the scenario's design
+    set_point_at: Callable[[int], FloatArray]         # the pilot's set point for wingbeat k: world velocity [m/s]
     check_command: Callable[[FloatArray], FloatArray]  # ValueError when the plant cannot fly it
     fly_batch: Callable[[], WingbeatFlight]            # the robot's own closed loop, for comparison
     describe: Callable[[WingbeatFlight], str]          # the run's metrics, one line
+    samples_per_wingbeat: int                         # IMU and ground-truth samples the plant sends per wingbeat
+    mocap: MocapParams                                # the motion capture watching the flight
+    mocap_seed: int
 
     def body(self, x: FloatArray) -> FloatArray:
         return np.asarray(x[self.body_index:self.body_index + BODY_STATES], dtype=float)
@@ -93,6 +104,12 @@ class WingbeatRun:
         x = np.zeros(self.n_state)
         x[self.body_index:self.body_index + BODY_STATES] = body
         return x
+
+
+def mocap_pose(body: FloatArray) -> FloatArray:
+    """The motion capture's pose of the 13 body states: position, roll, pitch, yaw
+    (flapping_sil.sensors.mocap, MOCAP_POSE_*)."""
+    return np.array([body[0], body[1], body[2], *quaternion_to_euler(body[3:7])])
 
 
 def scenario_robot(path: str | Path) -> str:
@@ -128,6 +145,18 @@ class ScenarioFile:
         return value
 
 
+@dataclass(frozen=True)
+class MocapSpec:
+    params: str = param("sensors/mocap_optitrack.yaml", doc="motion-capture parameter file (MocapParams)")
+    seed: int = param(2, lo=0, hi=2**63 - 1, doc="seed of the motion capture's noise and dropouts")
+
+
+def read_mocap(f: ScenarioFile, default_params: str) -> tuple[MocapParams, int]:
+    """The scenario's ``mocap`` section (the robot's default parameter file unless named)."""
+    spec = build(MocapSpec, {"params": default_params, **f.section("mocap", {"params", "seed"})}, f.source, "mocap.")
+    return load_mocap_params(resolve(spec.params, f.folder)), spec.seed
+
+
 def read_scenario(path: str | Path, robot: str, top_keys: set[str], default_wingbeats: int) -> ScenarioFile:
     """Read ``robot``'s scenario file: its top-level keys, ``robot``, ``name`` and ``wingbeats``
     checked; the rest for the robot's loader."""
@@ -154,15 +183,15 @@ def load_wingbeat_run(path: str | Path) -> WingbeatRun:
 
 
 def fly_parts(run: WingbeatRun) -> WingbeatFlight:
-    """The graph's parts — plant side and controller, the controller seeing only the body
-    at each section, as over the topics — in one process; equals ``run.fly_batch()`` bit
+    """The graph's parts — plant side, pilot and controller, the controller seeing only the
+    body and the set point at each section, as over the topics — in one process; equals ``run.fly_batch()`` bit
     for bit (tested per robot)."""
     plant = run.make_plant()
     controller = run.make_controller(None)
     sections = [plant.x.copy()]
     inputs = []
-    for _ in range(run.wingbeats):
-        u = controller.step(run.body(plant.x))
+    for k in range(run.wingbeats):
+        u = controller.step(run.body(plant.x), run.set_point_at(k))
         inputs.append(u)
         plant.fly(u)
         sections.append(plant.x.copy())

@@ -118,6 +118,24 @@ def declare_flight(node: Node, sim_time: bool = True) -> FlightPlan:
     return FlightPlan(scenario, runs[index], settings, mode)
 
 
+def declare_wingbeat_run(node: Node, reads: str, sim_time: bool = True):
+    """A wingbeat robot's node: its read-only ``scenario`` parameter (``reads``: what the node
+    takes from it) and the run it describes (flapping_sil.engine.wingbeat_run.WingbeatRun);
+    a missing or bad file ends the node clearly. With ``sim_time`` the node follows the
+    plant's /clock (:func:`follow_sim_time`); the plant, which owns it, passes False."""
+    from flapping_sil.engine.wingbeat_run import load_wingbeat_run
+
+    node.declare_parameter("scenario", "", ParameterDescriptor(
+        description=f"scenario YAML of a wingbeat-resolved robot (config/scenarios/fourbar_*.yaml, robobee_*.yaml): "
+                    f"{reads}; every node of the graph must get the same", read_only=True))
+    if sim_time:
+        follow_sim_time(node)
+    path = node.get_parameter("scenario").value
+    if not path:
+        raise ConfigError(node.get_name(), "scenario", "parameter not set: -p scenario:=path/to/scenario.yaml")
+    return load_wingbeat_run(path)
+
+
 def follow_sim_time(node: Node) -> None:
     """use_sim_time true unless given: the node's clock (now(), its timers, its log stamps)
     is the plant's /clock, as the stamps of the lockstep messages are. Start-up checks run

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from geometry_msgs.msg import TransformStamped
+from geometry_msgs.msg import TransformStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, JointState
 from tf2_msgs.msg import TFMessage
@@ -84,6 +84,30 @@ def body_state(msg: Odometry) -> np.ndarray:
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
     v, w = msg.twist.twist.linear, msg.twist.twist.angular
     return np.array([p.x, p.y, p.z, q.w, q.x, q.y, q.z, v.x, v.y, v.z, w.x, w.y, w.z])
+
+
+def velocity_setpoint_message(velocity: np.ndarray, stamp, frames: Frames = ROOT_FRAMES) -> TwistStamped:
+    """A commanded flight velocity [m/s, world frame] as TwistStamped in odom (no rotation
+    commanded: angular zero)."""
+    msg = TwistStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frames.odom
+    v = msg.twist.linear
+    v.x, v.y, v.z = (float(c) for c in velocity)
+    return msg
+
+
+def velocity_setpoint(msg: TwistStamped, frames: Frames = ROOT_FRAMES) -> np.ndarray:
+    """The commanded velocity of a TwistStamped (:func:`velocity_setpoint_message`'s
+    inverse, bit for bit); ValueError for another frame or a rotation command, which no
+    wingbeat controller here flies."""
+    if msg.header.frame_id != frames.odom:
+        raise ValueError(f"the velocity set point must be in {frames.odom}, not {msg.header.frame_id!r}")
+    w = msg.twist.angular
+    if (w.x, w.y, w.z) != (0.0, 0.0, 0.0):
+        raise ValueError(f"a rotation set point ({w.x}, {w.y}, {w.z}) rad/s: the controller flies velocities only")
+    v = msg.twist.linear
+    return np.array([v.x, v.y, v.z])
 
 
 def tf_message(y: np.ndarray, stamp, frames: Frames = ROOT_FRAMES) -> TFMessage:

@@ -63,8 +63,9 @@ from flapping_sil.nodes.step_gate import PROGRESS_QOS
 WRITE_FAILED = 4   # exit code: the bag could not be written
 
 # topic (as in the root namespace) -> (message class, ROS type name, one message per tick?)
+# (/clock goes out at the plant's clock_rate_hz, a fraction of the tick rate)
 TOPICS = {
-    sil_topics.TOPIC_CLOCK: (Clock, "rosgraph_msgs/msg/Clock", True),
+    sil_topics.TOPIC_CLOCK: (Clock, "rosgraph_msgs/msg/Clock", False),
     sil_topics.TOPIC_IMU: (Imu, "sensor_msgs/msg/Imu", True),
     sil_topics.TOPIC_GROUND_TRUTH: (Odometry, "nav_msgs/msg/Odometry", True),
     sil_topics.TOPIC_ACTUATOR_STATE: (JointState, "sensor_msgs/msg/JointState", True),

@@ -5,15 +5,17 @@ Lockstep, one exchange per wingbeat (Vejdani et al. §5.2, Clawson et al. 2020 �
 controller acts once per wingbeat): publish the state at the start of wingbeat k on
 ``section_state`` (nav_msgs/Odometry, stamped at the section's sim time), wait for the
 controller's ``actuator_controls`` with tick k (flapping_sil/ActuatorControls, the robot's
-inputs by name), fly the wingbeat, publishing ``imu`` (sensor_msgs/Imu) and
-``ground_truth`` (nav_msgs/Odometry, the 6-DOF state) at every IMU sample through it, then
-the next section, with ``/clock`` and ``/tf`` (odom → base_link) at every section (the
-controller's rate: /clock only moves the nodes' sim-time clocks, each message costs every
-use_sim_time node a delivery) and ``/tf_static`` once. A command the robot cannot fly (non-finite, out of its domain, the wrong
-length or names) is refused with a warning and the last valid one flown again (the trim's
-at the start); no command within ``watchdog_timeout_s`` ends the run (exit code 3). A
-recorder on ``recorder/progress`` holds the plant back, as for the Nimble's plant
-(nodes/step_gate.py). The robot comes from the scenario (flapping_sil.engine.wingbeat_run).
+inputs by name), fly the wingbeat, publish the next section and then ``imu``
+(sensor_msgs/Imu) and ``ground_truth`` (nav_msgs/Odometry, the 6-DOF state) at every IMU
+sample through the wingbeat flown (the controller works on the section meanwhile);
+``/clock`` and ``/tf`` (odom → base_link) at every section (the controller's rate: /clock
+only moves the nodes' sim-time clocks, and each message costs every use_sim_time node a
+delivery), ``/tf_static`` once. A command the robot cannot fly (non-finite, out of its
+domain, the wrong length or names) is refused with a warning and the last valid one flown
+again (the trim's at the start); no command within ``watchdog_timeout_s`` ends the run
+(exit code 3). A recorder on ``recorder/progress`` holds the plant back, as for the
+Nimble's plant (nodes/step_gate.py). The robot comes from the scenario
+(flapping_sil.engine.wingbeat_run).
 """
 
 from __future__ import annotations
@@ -31,7 +33,6 @@ from tf2_msgs.msg import TFMessage
 
 from flapping_sil import topics
 from flapping_sil.config import ConfigError
-from flapping_sil.engine.wingbeat_run import load_wingbeat_run
 from flapping_sil.msg import ActuatorControls
 from flapping_sil.nodes import common, convert
 from flapping_sil.nodes.step_gate import RecorderGate
@@ -39,6 +40,8 @@ from flapping_sil.topics import Frames
 
 #: Exit code of a run whose controller fell silent.
 WATCHDOG_EXPIRED = 3
+#: How long the plant waits for its readers before it says what it waits for [s].
+START_REPORT_S = 5.0
 #: Wingbeats the plant may run ahead of what a recorder has received.
 RECORDER_LAG_WINGBEATS = 4
 
@@ -65,20 +68,16 @@ class WingbeatPlantNode(Node):
 
     def __init__(self) -> None:
         super().__init__("plant")
-        self.declare_parameter("scenario", "", read_only("scenario YAML of a wingbeat-resolved robot (config/scenarios/"
-                                                         "fourbar_*.yaml, robobee_*.yaml); every node must get the same"))
         self.declare_parameter("mode", "lockstep", read_only("lockstep only: the plant waits for each wingbeat's command"))
         self.declare_parameter("watchdog_timeout_s", 10.0, ParameterDescriptor(
             description="end the run (exit code 3) when no command came for this long [s, wall clock]",
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=3600.0, step=0.0)]))
         self.add_on_set_parameters_callback(self._on_set)
         wanted = common.declare_wait_for_nodes(self)
-        path = self.get_parameter("scenario").value
-        if not path:
-            raise ConfigError(self.get_name(), "scenario", "parameter not set: -p scenario:=path/to/scenario.yaml")
         if self.get_parameter("mode").value != "lockstep":
             raise ConfigError(self.get_name(), "mode", "the wingbeat graph runs in lockstep only")
-        self.run = load_wingbeat_run(path)
+        # the plant owns /clock: it stays on wall time (its watchdog measures real silence)
+        self.run = common.declare_wingbeat_run(self, "the robot, its start and its IMU", sim_time=False)
         self.side = self.run.make_plant()
         self.timeout = float(self.get_parameter("watchdog_timeout_s").value)
         self.frames = Frames.of(self.get_namespace())
@@ -109,20 +108,32 @@ class WingbeatPlantNode(Node):
 
     # -- start ---------------------------------------------------------------------------
     def _start_when_controller_matches(self, recording: bool) -> None:
-        """Section 0 goes out once a controller reads the sections and writes commands (and a
-        recorder, if one is awaited, reads the commands too), so none is lost."""
+        """Section 0 goes out once a pilot and a controller read the sections, a mocap the
+        ground truth, and a controller writes commands (and a recorder, if one is awaited, reads the commands too), so none
+        is lost."""
         def ready() -> bool:
-            need = 2 if recording else 1
             return (self.pub_section.get_subscription_count() >= need and self.sub.get_publisher_count() >= 1
+                    and self.pub_truth.get_subscription_count() >= need - 1       # the mocap (and the recorder)
                     and (not recording or len(self.get_subscriptions_info_by_topic(self.sub.topic_name)) >= 2))
 
         def check() -> None:
             if ready():
                 timer.cancel()
                 self.started = True
-                self.waiting_since = time.monotonic()
+                self.waiting_since = self.started_at = time.monotonic()
                 self.publish_section()
+            elif not said and time.monotonic() - asked > START_REPORT_S:
+                said.append(True)
+                self.get_logger().info(
+                    f"waiting for the graph: {self.pub_section.get_subscription_count()} of {need} readers of "
+                    f"{self.pub_section.topic_name} (a pilot, a controller{', the recorder' if recording else ''}), "
+                    f"{self.pub_truth.get_subscription_count()} of {need - 1} of {self.pub_truth.topic_name} (the "
+                    f"mocap{', the recorder' if recording else ''}), {self.sub.get_publisher_count()} writer of "
+                    f"{self.sub.topic_name}")
 
+        need = 3 if recording else 2
+        said: list[bool] = []
+        asked = time.monotonic()
         timer = common.wall_timer(self, 0.02, check)
 
     # -- the exchange --------------------------------------------------------------------
@@ -163,17 +174,19 @@ class WingbeatPlantNode(Node):
     def fly(self, u: np.ndarray) -> None:
         self.held = u
         samples = self.side.fly(u)
+        self.gate.section_ns.append(tick_ns_of(self.side.time))
+        self.waiting_since = time.monotonic()
+        # the section first: the controller works on it while the samples go out
+        self.publish_section()
         for t, x, imu in zip(samples.time, samples.states, samples.imu):
             stamp = common.stamp_of_time(float(t))
             self.pub_imu.publish(convert.imu_message(imu, stamp, self.frames))
             self.pub_truth.publish(convert.body_state_message(self.run.body(x), stamp, self.frames))
-        self.gate.section_ns.append(tick_ns_of(self.side.time))
-        self.waiting_since = time.monotonic()
-        self.publish_section()
         if self.side.k >= self.run.wingbeats:
+            wall = time.monotonic() - self.started_at
             common.flush(self.pub_clock, self.pub_imu, self.pub_truth, self.pub_section, self.pub_tf, self.pub_tf_static)
-            self.get_logger().info(f"flew {self.side.k} wingbeats ({self.side.time:.4f} s of sim time); "
-                                   f"{self.refused} commands refused")
+            self.get_logger().info(f"flew {self.side.k} wingbeats ({self.side.time:.4f} s of sim time in {wall:.3f} s, "
+                                   f"real-time factor {self.side.time / wall:.2f}); {self.refused} commands refused")
             self.finished = True
 
     def check_watchdog(self) -> None:

@@ -21,15 +21,21 @@ from flapping_sil.analysis.fourbar_control import Design, RegulatorWeights, desi
 from flapping_sil.analysis.perturbations import PerturbationSpec
 from flapping_sil.analysis.fourbar_trim import HoverOrbit, TrimError, hover_orbit
 from flapping_sil.config import ConfigError, build, param
-from flapping_sil.engine.wingbeat_run import WingbeatRun, read_scenario
+from flapping_sil.engine.wingbeat_run import WingbeatRun, read_mocap, read_scenario
 from flapping_sil.models import fourbar as fb
 from flapping_sil.paths import resolve
 from flapping_sil.sensors.imu import ImuParams, load_imu_params
+from flapping_sil.sensors.mocap import MocapParams
 
 __all__ = ["FourBarRun", "ROBOT", "load_fourbar_run", "wingbeat_run"]
 
 ROBOT = "fourbar"
-TOP_KEYS = {"name", "description", "robot", "plant", "controller", "perturbation", "wingbeats", "imu"}
+TOP_KEYS = {"name", "description", "robot", "plant", "controller", "perturbation", "wingbeats", "imu", "mocap"}
+#: The four-bar robot's motion capture unless a scenario names one: OptiTrack at 200 Hz, the
+#: rate of the open Flappy hummingbird simulator's mocap (docs/fourbar.md).
+DEFAULT_MOCAP = "sensors/mocap_optitrack.yaml"
+#: Pieces of a wingbeat (two strokes of three segments each, §5.1).
+PIECES_PER_WINGBEAT = 6
 
 
 @dataclass(frozen=True)
@@ -54,6 +60,8 @@ class FourBarRun:
     imu: ImuParams
     imu_samples_per_piece: int
     imu_seed: int
+    mocap: MocapParams
+    mocap_seed: int
 
 
 def load_fourbar_run(path: str | Path) -> FourBarRun:
@@ -71,8 +79,9 @@ def load_fourbar_run(path: str | Path) -> FourBarRun:
     except TrimError as exc:
         raise ConfigError(f.source, "plant.params", str(exc)) from None
     design = design_regulator(model, orbit, weights)
+    mocap, mocap_seed = read_mocap(f, DEFAULT_MOCAP)
     return FourBarRun(f.name, model, orbit, design, perturbation.apply(orbit.state, fb.S_X), f.wingbeats, perturbation,
-                      imu, imu_spec.samples_per_piece, imu_spec.seed)
+                      imu, imu_spec.samples_per_piece, imu_spec.seed, mocap, mocap_seed)
 
 
 def wingbeat_run(path: str | Path) -> WingbeatRun:
@@ -88,7 +97,10 @@ def wingbeat_run(path: str | Path) -> WingbeatRun:
             self.gains = gains
             self.regulator = OncePerWingbeatRegulator(gains)
 
-        def step(self, body: np.ndarray) -> np.ndarray:
+        def step(self, body: np.ndarray, set_point: np.ndarray) -> np.ndarray:
+            if np.any(np.asarray(set_point) != 0.0):
+                raise ValueError(f"the four-bar robot's regulator holds hover only (§5.2), not a flight at "
+                                 f"{np.asarray(set_point).tolist()} m/s")
             x = np.zeros(fb.N_STATE)
             x[fb.S_X:fb.S_X + 13] = body
             return self.regulator.step(section_coordinates(x, self.gains.attitude_star))
@@ -110,4 +122,5 @@ def wingbeat_run(path: str | Path) -> WingbeatRun:
     return WingbeatRun(ROBOT, run.name, run.wingbeats, fb.INPUT_NAMES, fb.S_X, fb.N_STATE, run.orbit.control.copy(),
                        lambda: FourBarPlantSide(run.model, run.start, run.orbit.steps_per_piece, run.imu,
                                                 run.imu_samples_per_piece, run.imu_seed),
-                       controller, fb.check_control, batch, describe)
+                       controller, lambda k: np.zeros(3), fb.check_control, batch, describe,
+                       PIECES_PER_WINGBEAT * run.imu_samples_per_piece, run.mocap, run.mocap_seed)
