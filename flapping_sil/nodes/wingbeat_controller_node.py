@@ -45,6 +45,10 @@ class WingbeatControllerNode(Node):
             self.controller = self.run.make_controller(gains_file or None)
         except (OSError, ValueError, TypeError) as exc:
             raise ConfigError(self.get_name(), "gains_file", f"cannot load {gains_file}: {exc}") from None
+        # one answer from a throw-away copy: a cold numba cache compiles the regulator now,
+        # not in the first wingbeat, where the graph would wait for it
+        self.run.make_controller(gains_file or None).step(self.run.body(self.run.make_plant().x),
+                                                          self.run.set_point_at(0))
         self.frames = Frames.of(self.get_namespace())
         self.k = 0
         self.bad = 0

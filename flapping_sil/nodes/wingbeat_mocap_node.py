@@ -32,6 +32,12 @@ class WingbeatMocapNode(Node):
         super().__init__("mocap")
         self.run = common.declare_wingbeat_run(self, "its motion capture")
         self.stream = MocapStream(self.run.mocap, np.random.default_rng(self.run.mocap_seed))
+        # a throw-away stream through a few exposures: a cold numba cache compiles the
+        # measurement now, not while the graph waits
+        warm = MocapStream(self.run.mocap, np.random.default_rng(0))
+        pose = mocap_pose(self.run.body(self.run.make_plant().x))
+        for t in (0.0, 0.5 / self.run.mocap.rate_hz, 2.5 / self.run.mocap.rate_hz):
+            warm.push(t, pose)
         self.frames = Frames.of(self.get_namespace())
         self.expected = 1 + self.run.wingbeats * self.run.samples_per_wingbeat   # the start, then every sample
         self.received = 0

@@ -79,6 +79,9 @@ class WingbeatPlantNode(Node):
         # the plant owns /clock: it stays on wall time (its watchdog measures real silence)
         self.run = common.declare_wingbeat_run(self, "the robot, its start and its IMU", sim_time=False)
         self.side = self.run.make_plant()
+        # one wingbeat on a throw-away copy: a cold numba cache (a fresh install) compiles
+        # now, not in the first wingbeat, where the graph would wait and the run's timing count it
+        self.run.make_plant().fly(self.run.trim_command.copy())
         self.timeout = float(self.get_parameter("watchdog_timeout_s").value)
         self.frames = Frames.of(self.get_namespace())
         self.held = self.run.trim_command.copy()          # flown when a command is refused
