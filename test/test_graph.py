@@ -407,6 +407,46 @@ def test_plant_watchdog_timeout_is_live_and_start_up_parameters_are_read_only(tm
     assert "watchdog timeout now 0.7 s" in output[0] and "Traceback" not in output[0], output[0]
 
 
+@contextlib.contextmanager
+def _node_in_process(factory, *ros_args: str):
+    """A node built in this process from these ROS arguments (its numerics visible)."""
+    import rclpy
+
+    rclpy.init(args=["test", "--ros-args", *ros_args])
+    try:
+        node = factory()
+        try:
+            yield node
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown()
+
+
+def test_gains_given_at_start_up_are_the_ones_flown(tmp_path):
+    """Regression: a gain given with -p (or a params file) was declared, and reported by
+    `ros2 param get`, but the autopilot flew the scenario's; the scheduled PD ignored a
+    given schedule.kd the same way, and took a pd.kd its schedule overwrites."""
+    from flapping_sil.config import ConfigError
+    from flapping_sil.nodes.autopilot_node import AutopilotNode
+    from flapping_sil.nodes.scheduled_pd_node import ScheduledPDNode
+
+    scenario = f"scenario:={short_scenario(tmp_path)}"
+    with _node_in_process(AutopilotNode, "-p", scenario, "-p", "pd.kd:=0.1635", "-p", "pd.kp:=0.6") as node:
+        assert node.get_parameter("pd.kd").value == node.side.params.pd.kd == 0.1635
+        assert node.side.params.pd.kp == 0.6 and node.side.p.tolist() == node.side.params.as_array().tolist()
+    with _node_in_process(ScheduledPDNode, "-p", scenario) as node:
+        n = len(node.schedule.speeds)
+    with _node_in_process(ScheduledPDNode, "-p", scenario, "-p", f"schedule.kd:={[0.1] * n}") as node:
+        assert node.schedule.kd.tolist() == [0.1] * n
+    with pytest.raises(ConfigError, match="schedule.kd"):
+        with _node_in_process(ScheduledPDNode, "-p", scenario, "-p", f"schedule.kd:={[0.1] * (n + 1)}"):
+            pass
+    with pytest.raises(ConfigError, match="pd.kd"):
+        with _node_in_process(ScheduledPDNode, "-p", scenario, "-p", "pd.kd:=0.1"):
+            pass
+
+
 def test_scheduled_pd_refuses_the_gain_its_schedule_owns_and_takes_a_new_schedule(tmp_path):
     from rclpy.parameter import Parameter
 

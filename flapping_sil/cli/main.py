@@ -56,6 +56,15 @@ def main(argv: list[str] | None = None) -> int:
     fbh.add_argument("--figure", default="nose_down=10", metavar="KIND=SIZE",
                      help="the recovery drawn like Figs. 8-9 (default nose_down=10)")
 
+    tun = sub.add_parser("tune", help="the Nimble's pitch PD gains against requirements you write (stability "
+                                      "over a speed range, the step, the 70° flight): a search in the batch engine, "
+                                      "the winner verified and written as the autopilot's params file")
+    tun.add_argument("requirements", type=Path, help="requirements YAML (config/tuning/nimble_pd.yaml)")
+    tun.add_argument("--out", type=Path, default=Path("out/tune"))
+    tun.add_argument("--seed", type=int, default=0, help="the search's seed (the same seed, the same gains)")
+    tun.add_argument("--generations", type=int, default=12)
+    tun.add_argument("--population", type=int, default=8, help="candidates per generation, per gain")
+
     fbc = sub.add_parser("wingbeat-compare", help="a recorded bag of a wingbeat-resolved robot (four-bar, RoboBee) "
                                                   "against its scenario flown in the batch loop: sections, commands, metrics")
     fbc.add_argument("bag", type=Path)
@@ -213,6 +222,15 @@ def main(argv: list[str] | None = None) -> int:
             return hover(args.out, args.params, args.case, args.wingbeats, args.figure)
         except (ConfigError, ValueError, TrimError) as exc:
             print(f"flapping-sil fourbar-hover: {exc}", file=sys.stderr)
+            return 2
+    if args.command == "tune":
+        from flapping_sil.analysis.compare import INPUT_ERRORS
+        from flapping_sil.cli.tune import run_tune
+
+        try:
+            return run_tune(args.requirements, args.out, args.seed, args.generations, args.population)
+        except (ConfigError, *INPUT_ERRORS) as exc:
+            print(f"flapping-sil tune: {exc}", file=sys.stderr)
             return 2
     if args.command == "wingbeat-compare":
         from flapping_sil.bags.reader import BagError

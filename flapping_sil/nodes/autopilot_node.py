@@ -19,6 +19,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu
 from std_msgs.msg import UInt64MultiArray
 
+from flapping_sil.config import check_value
 from flapping_sil.engine.lockstep import AutopilotSide
 from flapping_sil.models import plant as out
 from flapping_sil.msg import ActuatorCommand, AutopilotStatus, PilotSetpoint
@@ -74,14 +75,21 @@ class AutopilotNode(Node):
     # -- parameters ---------------------------------------------------------------
     def _declare_tunables(self) -> None:
         self.tunables = {}
+        given: dict[str, float] = {}            # values from -p or a params file, not the scenario's
         for section in TUNABLE_SECTIONS:
             record = getattr(self.side.params, section)
             for f in dataclasses.fields(record):
                 if f.type not in ("float", float):
                     continue
                 name = f"{section}.{f.name}"
-                self.declare_parameter(name, getattr(record, f.name), common.descriptor_for(f))
+                value = self.declare_parameter(name, getattr(record, f.name), common.descriptor_for(f)).value
                 self.tunables[name] = (section, f)
+                if value != getattr(record, f.name):
+                    given[name] = check_value(f, value, "parameter", name)
+        if given:
+            # a gain given at start-up (-p, a params file) flies from tick 0: the declared
+            # values are the ones flown
+            self._apply(given)
         self.add_on_set_parameters_callback(common.record_setter(self.tunables, self._apply))
 
     def _apply(self, values: dict) -> None:

@@ -35,8 +35,17 @@ class ScheduledPDNode(AutopilotNode):
             f"{v:.1f} m/s: {kd:.4f} s" for v, kd in zip(self.schedule.speeds, self.schedule.kd)))
         self.declare_parameter("schedule.speeds", [float(v) for v in self.schedule.speeds], ParameterDescriptor(
             description="forward speeds of the K_D schedule [m/s] (designed at start-up)", read_only=True))
-        self.declare_parameter("schedule.kd", [float(k) for k in self.schedule.kd], ParameterDescriptor(
+        designed = [float(k) for k in self.schedule.kd]
+        given = self.declare_parameter("schedule.kd", designed, ParameterDescriptor(
             description="K_D at each schedule.speeds entry [s], interpolated between, held beyond; live"))
+        # given at start-up (-p, a params file): checked and flown, as when set while running
+        if self.get_parameter("pd.kd").value != self.plan.run.autopilot.pd.kd:
+            raise common.ConfigError(self.get_name(), "pd.kd", "is scheduled over forward speed on this controller: "
+                                                              "give schedule.kd instead")
+        if list(given.value) != designed:
+            result = self.on_schedule_parameters([given])
+            if not result.successful:
+                raise common.ConfigError(self.get_name(), "schedule.kd", result.reason)
         self.add_on_set_parameters_callback(self.on_schedule_parameters)
         self.create_subscription(Odometry, common.TOPIC_GROUND_TRUTH, self.on_speed,
                                  common.topic_qos(common.TOPIC_GROUND_TRUTH, self.plan.mode))
