@@ -395,8 +395,10 @@ def _ignore_further_interrupts() -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-#: How long a node that cannot start waits for /diagnostics readers to get its report [s].
-FAILURE_REPORT_WAIT_S = 1.0
+#: How long a node that cannot start waits for /diagnostics readers to get its report [s]:
+#: at least a third of it for discovery. 1 s (half for discovery) lost the report now and
+#: then on a loaded machine (CI: the monitor not yet discovered when the report went out).
+FAILURE_REPORT_WAIT_S = 3.0
 
 
 def _report_start_failure(program: str, message: str) -> None:
@@ -417,10 +419,10 @@ def _report_start_failure(program: str, message: str) -> None:
     try:
         pub = node.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, DIAGNOSTICS_QOS)
         start = time.monotonic()
-        # discovery first (half the wait), then until every reader known is matched; a stop
-        # signal (the graph stopping on this very failure) ends the wait and the report
+        # discovery first (a third of the wait), then until every reader known is matched; a
+        # stop signal (the graph stopping on this very failure) ends the wait and the report
         while time.monotonic() - start < FAILURE_REPORT_WAIT_S and (
-                time.monotonic() - start < FAILURE_REPORT_WAIT_S / 2 or not matched_everyone(node, pub)):
+                time.monotonic() - start < FAILURE_REPORT_WAIT_S / 3 or not matched_everyone(node, pub)):
             if not rclpy.ok():
                 return
             time.sleep(0.02)
