@@ -222,8 +222,7 @@ class Tuner:
                     max(0.0, osc / r.fast_flight.max_oscillation_deg - 1.0),
             }
             missed = tuple(text for text, excess in ratios.items() if excess > 0.0)
-            excess = sum(min(v, 10.0) for v in ratios.values() if np.isfinite(v)) + (10.0 if not np.isfinite(zeta[i])
-                                                                                     else 0.0)
+            excess = sum(min(v, 10.0) if np.isfinite(v) else 10.0 for v in ratios.values())   # no trim: 10
             cost = (t90 if not math.isnan(t90) else r.step.max_response_time_s * 2) + (1.0 + excess if missed else 0.0)
             out.append(Evaluation(p, d, float(zeta[i]), t90, over, osc, missed, float(cost)))
         return out
