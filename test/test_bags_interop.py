@@ -451,20 +451,26 @@ def flown() -> tuple[Any, Any, Any]:
 
 @pytest.mark.parametrize("options", [       # zstd: as the reference bags below
     {"compression": "none", "chunk_size": 16 * 1024},
-    {"compression": "lz4"},
-], ids=["plain-small-chunks", "lz4"])
+    {"compression": "lz4", "with_mocap": True},
+], ids=["plain-small-chunks", "lz4-with-mocap"])
 def test_exported_run_bags_read_completely_everywhere(flown: tuple, tmp_path: Path, options: dict) -> None:
     from flapping_sil.bags.export import ALL_TOPICS, TOPIC_TYPES, export_run, run_custom_data
 
     scenario, runs, results = flown
+    options = dict(options)
+    topics = ALL_TOPICS + (("/mocap/odometry",) if options.pop("with_mocap", False) else ())
     bag = export_run(results, 0, tmp_path / "bag", attitude_source=runs[0].autopilot.attitude_source,
-                     custom_data=run_custom_data(runs[0]), **options)
+                     custom_data=run_custom_data(runs[0]), topics=topics, mocap=runs[0].mocap, **options)
     got = check_all_fields_everywhere(bag)
     n = scenario.n_ticks
-    # one message a tick; /tf every 4th (the plant's 128 Hz), /clock every 8th (64 Hz), /tf_static once
+    # one message a tick; /tf every 4th (the plant's 128 Hz), /clock every 8th (64 Hz), /tf_static once;
+    # the mocap's delivered samples (200 Hz, dropouts, the last ones arriving after the end)
+    delivered = int(np.count_nonzero(results.mocap["valid"][0] & (results.mocap["arrival"][0] <= results.time[-1])))
     assert {t: len(v) for t, v in got.items()} == {**{t: n for t in ALL_TOPICS}, "/tf": len(range(0, n, 4)),
-                                                   "/clock": len(range(0, n, 8)), "/tf_static": 1}
-    assert listed_types(bag) == TOPIC_TYPES
+                                                   "/clock": len(range(0, n, 8)), "/tf_static": 1,
+                                                   **({"/mocap/odometry": delivered} if len(topics) > len(ALL_TOPICS)
+                                                      else {})}
+    assert listed_types(bag) == {t: TOPIC_TYPES[t] for t in topics}
     want_stamps = [round(k / 512 * 1e9) for k in range(n)]
     assert [field(m, "clock.sec") * 10**9 + field(m, "clock.nanosec") for m in got["/clock"]] == want_stamps[::8]
     assert all(stamps(got[t]) == want_stamps for t in ALL_TOPICS if t not in ("/clock", "/tf", "/tf_static"))

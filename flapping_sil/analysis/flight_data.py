@@ -16,9 +16,13 @@ Both kinds of bag use the SIL's topics (docs/comparison.md has the full contract
   rest at the measured θ, as the SIL autopilot starts it. A measured flight log holds
   the set point only; the paper aligns trials on θ_ref (Kajak et al. 2019 §4.3), which
   on the robot is that same Paparazzi recursion of the set point;
-- ``gamma``, ``f_left``, ``f_right``, ``f`` from ``/actuator_state`` (joints by name:
-  dihedral position, flapping velocity = 2π f; ``f`` is the mean of the wing pairs that
-  are present), ``gamma_cmd``, ``f_cmd`` from ``/autopilot/actuator_cmd``;
+- ``gamma``, ``gamma_rate``, ``f_left``, ``f_right``, ``f`` from ``/actuator_state``
+  (joints by name: dihedral position and velocity, flapping velocity = 2π f; ``f`` is the
+  mean of the wing pairs that are present), ``gamma_cmd``, ``f_cmd`` from
+  ``/autopilot/actuator_cmd``;
+- ``mocap_x``, ``mocap_z``, ``mocap_theta`` from ``/mocap/odometry``'s pose whenever the
+  bag has one (the motion-capture measurement itself, stamped at exposure: noise, latency
+  and dropouts as recorded), also when the flight state comes from ``/ground_truth``;
 - ``theta_imu`` (when the IMU carries an orientation) and ``q_imu`` from ``/imu``.
 
 Time is the header stamp in seconds (sim time in a SIL bag, sample time in a converted
@@ -246,6 +250,7 @@ def _actuators(bag: Path, msgs: dict[str, list]) -> dict[str, Series]:
             both = np.where(np.isnan(left), right, np.where(np.isnan(right), left, 0.5 * (left + right)))
         for name, fieldname, x in (
                 ("gamma", "position[dihedral]", _joint(items, "dihedral", "position", 0)),
+                ("gamma_rate", "velocity[dihedral]", _joint(items, "dihedral", "velocity", 0)),
                 ("f_left", "velocity[flapping_left] / 2pi", left),
                 ("f_right", "velocity[flapping_right] / 2pi", right),
                 ("f", "mean of the flapping joints' velocity / 2pi", both)):
@@ -262,6 +267,28 @@ def _actuators(bag: Path, msgs: dict[str, list]) -> dict[str, Series]:
             s = _series(bag, ACTUATOR_CMD, fieldname, t, x)
             if s is not None:
                 out[name] = s
+    return out
+
+
+def _mocap_pose(bag: Path, msgs: dict[str, list]) -> dict[str, Series]:
+    items = msgs.get(MOCAP, [])
+    if not items:
+        return {}
+    t = _stamps(items)
+    pose = [_field(items, lambda m, a=a: getattr(m.pose.pose.orientation, a)) for a in "wxyz"]
+    x = _field(items, lambda m: m.pose.pose.position.x)
+    z = _field(items, lambda m: m.pose.pose.position.z)
+    ok = np.all(np.isfinite(pose), axis=0) & np.isfinite(x) & np.isfinite(z)
+    if np.count_nonzero(ok) < 2:
+        return {}
+    theta = pitch_from_quaternions(*(c[ok] for c in pose))
+    out = {}
+    for name, fieldname, values in (("mocap_x", "pose.pose.position.x", x[ok]),
+                                    ("mocap_z", "pose.pose.position.z", z[ok]),
+                                    ("mocap_theta", "pose.pose.orientation (pitch about +y)", theta)):
+        s = _series(bag, MOCAP, fieldname, t[ok], values)
+        if s is not None:
+            out[name] = s
     return out
 
 
@@ -323,5 +350,6 @@ def load_flight(bag: str | Path, check_crc: bool = True) -> FlightData:
             notes.append(f"theta_ref rebuilt from the set point (no {STATUS} in the bag)")
     signals.update(_actuators(path, msgs))
     signals.update(_imu(path, msgs))
+    signals.update(_mocap_pose(path, msgs))
     return FlightData(path, signals, state_topic, theta_ref_source, tuple(notes))
 

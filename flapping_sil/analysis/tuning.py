@@ -40,6 +40,7 @@ from flapping_sil.analysis.linearise import SaturatedTrimError, closed_loop_matr
 from flapping_sil.analysis.trim import TrimError, level_flight_trim
 from flapping_sil.config import ConfigError, build, load_yaml, param
 from flapping_sil.engine.batch import simulate
+from flapping_sil.engine.distributed import Mapper, simulate_chunked
 from flapping_sil.engine.scenario import Scenario, build_runs, load_scenario, merge
 from flapping_sil.models.nimble import U_DIH
 from flapping_sil.paths import resolve
@@ -146,10 +147,12 @@ def _scenario(name: str) -> Scenario:
 
 class Tuner:
     """Evaluates candidate gains (module docstring): the linearised models of the speed
-    range computed once, every candidate's flights in one batch per scenario."""
+    range computed once, every candidate's flights in one batch per scenario (``mapper``:
+    in chunks through it, e.g. a Dask cluster; the same numbers)."""
 
-    def __init__(self, requirements: Requirements) -> None:
+    def __init__(self, requirements: Requirements, mapper: Mapper | None = None) -> None:
         self.req = requirements
+        self.mapper = mapper
         self.step = _scenario(requirements.step.scenario)
         self.fast = _scenario(requirements.fast_flight.scenario)
         flown = merge(self.step.autopilot_data, self.step.variants[0].autopilot_overrides)
@@ -186,7 +189,8 @@ class Tuner:
                     run.autopilot, pd=dataclasses.replace(run.autopilot.pd, kp=kp, kd=kd)),
                     metadata={**run.metadata, "candidate": i})
                 for i, (kp, kd) in enumerate(gains) for run in repeated]
-        res = simulate(runs, scenario.n_ticks, scenario.settings(), progress=False)
+        res = (simulate(runs, scenario.n_ticks, scenario.settings(), progress=False) if self.mapper is None
+               else simulate_chunked(runs, scenario.n_ticks, scenario.settings(), self.mapper))
         trials: list[list[Trial]] = [[] for _ in gains]
         for i, meta in enumerate(res.metadata):
             sig = res.run(i)
@@ -228,11 +232,12 @@ class Tuner:
         return out
 
 
-def tune(requirements: Requirements, seed: int = 0, generations: int = 12, population: int = 8) -> TuneResult:
+def tune(requirements: Requirements, seed: int = 0, generations: int = 12, population: int = 8,
+         mapper: Mapper | None = None) -> TuneResult:
     """The gains that meet ``requirements`` best (module docstring), by differential evolution
     over the gain box (``population`` × 2 candidates a generation, each generation one
-    batch), seeded: the same call gives the same gains."""
-    tuner = Tuner(requirements)
+    batch), seeded: the same call gives the same gains, here or through ``mapper``."""
+    tuner = Tuner(requirements, mapper)
     nominal = tuner.evaluate([tuner.nominal_gains])[0]
     g = requirements.gains
     best: list[Evaluation] = []

@@ -6,7 +6,9 @@ autopilot_node.py), one message per recorded tick (/tf: on the ticks the plant s
 ``tf_rate_hz``; /tf_static: once, first), so a batch run and a graph recording read the
 same. Stamps are sim time (tick k at k/rate, to the nanosecond, as
 ``nodes.common.stamp_of_tick``); log time = publish time = stamp, since there is no
-transport in between. The run's scenario, variant, repeat, seed and parameters go to
+transport in between. On request (``mocap=`` the run's mocap parameters) also the mocap's
+samples on /mocap/odometry as the mocap node publishes them: stamped at exposure, sent
+(logged) at the first tick at or after their arrival, after that tick's other messages. The run's scenario, variant, repeat, seed and parameters go to
 metadata.yaml ``custom_data`` (string values, as rosbag2 stores them).
 
     from flapping_sil.bags.export import export_run, run_custom_data
@@ -27,9 +29,10 @@ from flapping_sil.bags import cdr
 from flapping_sil.bags.writer import BagWriter, qos_profile
 from flapping_sil.engine.results import Results
 from flapping_sil.frames import pitch_to_quaternion
-from flapping_sil.topics import (CLOCK_RATE_HZ, DYNAMIC_TRANSFORM, FRAME_BASE_LINK, FRAME_IMU, FRAME_ODOM,
+from flapping_sil.sensors import mocap as mocap_mod
+from flapping_sil.topics import (CLOCK_RATE_HZ, DYNAMIC_TRANSFORM, FRAME_BASE_LINK, FRAME_IMU, FRAME_MOCAP, FRAME_ODOM,
                                  STATIC_TRANSFORMS, TF_RATE_HZ, TF_STATIC_DEPTH, TOPIC_ACTUATOR_STATE, TOPIC_CLOCK,
-                                 TOPIC_COMMAND, TOPIC_GROUND_TRUTH, TOPIC_IMU, TOPIC_SETPOINT, TOPIC_STATUS,
+                                 TOPIC_COMMAND, TOPIC_GROUND_TRUTH, TOPIC_IMU, TOPIC_MOCAP, TOPIC_SETPOINT, TOPIC_STATUS,
                                  TOPIC_TF, TOPIC_TF_STATIC, clock_every, tf_depth, tf_every, topic_qos)
 
 if TYPE_CHECKING:
@@ -46,7 +49,10 @@ TOPIC_TYPES: dict[str, str] = {
     TOPIC_COMMAND: "flapping_sil/msg/ActuatorCommand",
     TOPIC_STATUS: "flapping_sil/msg/AutopilotStatus",
 }
+#: The per-tick topics, written by default.
 ALL_TOPICS = tuple(TOPIC_TYPES)
+#: Written on request: the mocap's samples need the run's mocap parameters.
+TOPIC_TYPES[TOPIC_MOCAP] = "nav_msgs/msg/Odometry"
 
 # Offered QoS as the logger records it: the lockstep graph's (topics.TOPIC_QOS), whose
 # flight the batch engine's equals.
@@ -75,6 +81,7 @@ _SIGNALS: dict[str, tuple[str, ...]] = {
     TOPIC_COMMAND: ("cmd_dihedral_cmd", "cmd_freq_cmd_left", "cmd_freq_cmd_right"),
     TOPIC_STATUS: ("pitch_sp", "theta_ref", "q_ref", "a_ref", "theta_meas", "q_meas", "cmd_raw",
                    "cmd_filtered", "cmd_saturated"),
+    TOPIC_MOCAP: (),
 }
 
 
@@ -100,7 +107,7 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
                topics: Iterable[str] = ALL_TOPICS, compression: str = "zstd",
                custom_data: Mapping[str, str] | None = None, control_rate_hz: float | None = None,
                every: int = 1, chunk_size: int = 1024 * 1024, tf_rate_hz: float = TF_RATE_HZ,
-               clock_rate_hz: float = CLOCK_RATE_HZ) -> Path:
+               clock_rate_hz: float = CLOCK_RATE_HZ, mocap: mocap_mod.MocapParams | None = None) -> Path:
     """Write run ``index`` of ``results`` to the new bag folder ``bag``; returns its path.
 
     Args:
@@ -121,6 +128,8 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
             ``tf_rate_hz``: the tick rate over a whole number; 0 = no /tf message).
         clock_rate_hz: /clock on the ticks the plant node sends it at this rate (its
             ``clock_rate_hz``: the tick rate over a whole number).
+        mocap: the run's mocap parameters (``RunSpec.mocap``; the covariances come from its
+            noise model), needed when ``topics`` has /mocap/odometry.
 
     Raises:
         ExportError: unknown topic or attitude source, run index out of range, a signal
@@ -131,7 +140,9 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
     topics = tuple(dict.fromkeys(topics))
     unknown = [t for t in topics if t not in TOPIC_TYPES]
     if unknown or not topics:
-        raise ExportError(f"cannot export topic(s) {unknown or '(none given)'}; choose from {', '.join(ALL_TOPICS)}")
+        raise ExportError(f"cannot export topic(s) {unknown or '(none given)'}; choose from {', '.join(TOPIC_TYPES)}")
+    if TOPIC_MOCAP in topics and mocap is None:
+        raise ExportError(f"{TOPIC_MOCAP} needs the run's mocap parameters: pass mocap=run.mocap")
     if attitude_source not in ATTITUDE_SOURCES:
         raise ExportError(f"attitude_source {attitude_source!r} is not one of {', '.join(ATTITUDE_SOURCES)}; "
                           "pass the run's autopilot.attitude_source")
@@ -181,6 +192,8 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
         if TOPIC_TF_STATIC in topics:          # the plant sends it once, before tick 0, stamped tick 0
             writer.write(TOPIC_TF_STATIC, cdr.serialize(tf_static_message(cdr.stamp(0))), stamps[0], stamps[0])
         makers = [(topic, _MAKERS[topic]) for topic in ALL_TOPICS if topic in topics and topic in _MAKERS]
+        samples = _mocap_schedule(results, int(index), rate) if TOPIC_MOCAP in topics else []
+        next_sample = 0
         for i, (ns, tick) in enumerate(zip(stamps, ticks)):
             stamp = cdr.stamp(ns)
             for topic, make in makers:              # the graph's order
@@ -189,9 +202,52 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
                     continue
                 msg = make(signals, i, stamp, tick, attitude_source)
                 writer.write(topic, cdr.serialize(msg), ns, ns)
+            while next_sample < len(samples) and samples[next_sample][0] <= tick:
+                _, exposure_ns, measurement = samples[next_sample]
+                writer.write(TOPIC_MOCAP, cdr.serialize(mocap_odometry(measurement, mocap, cdr.stamp(exposure_ns))),
+                             ns, ns)
+                next_sample += 1
     finally:
         path = writer.close()
     return path
+
+
+def _mocap_schedule(results: Results, index: int, rate: float) -> list[tuple[int, int, np.ndarray]]:
+    """(tick sent, exposure stamp [ns], measurement) of the run's delivered mocap samples:
+    sent at the first tick k with arrival ≤ k/rate, as the mocap stream releases them
+    (flapping_sil.sensors.mocap.MocapStream.push)."""
+    m = results.mocap
+    dt = 1.0 / rate
+    out = []
+    for j in np.flatnonzero(m["valid"][index]):
+        arrival = float(m["arrival"][index, j])
+        k = max(0, math.ceil(arrival * rate))
+        while k > 0 and (k - 1) * dt >= arrival:
+            k -= 1
+        while k * dt < arrival:
+            k += 1
+        out.append((k, round(float(m["stamp"][index, j]) * 1e9), m["measurement"][index, j]))
+    return sorted(out, key=lambda s: (s[0], s[1]))
+
+
+def mocap_odometry(measurement: np.ndarray, params: mocap_mod.MocapParams, stamp: Any) -> Any:
+    """nodes.convert.mocap_message, without rclpy: pose in mocap (the measurement's
+    MOCAP_OUT_* layout), its covariance from the noise model, twist unknown."""
+    m = measurement
+    pose = cdr.new("geometry_msgs/msg/Pose",
+                   position=cdr.new("geometry_msgs/msg/Point", **{a: float(m[mocap_mod.MOCAP_OUT_X + i])
+                                                                 for i, a in enumerate("xyz")}),
+                   orientation=cdr.new("geometry_msgs/msg/Quaternion", **{a: float(m[mocap_mod.MOCAP_OUT_QX + i])
+                                                                          for i, a in enumerate("xyzw")}))
+    cov = np.zeros(36)
+    cov[[0, 7, 14]] = params.position_noise_std ** 2
+    cov[[21, 28, 35]] = params.attitude_noise_std ** 2
+    twist_cov = np.zeros(36)
+    twist_cov[0] = -1.0
+    return cdr.new("nav_msgs/msg/Odometry", header=cdr.new("std_msgs/msg/Header", stamp=stamp, frame_id=FRAME_MOCAP),
+                   child_frame_id=FRAME_BASE_LINK, pose=cdr.new("geometry_msgs/msg/PoseWithCovariance", pose=pose,
+                                                                covariance=cov),
+                   twist=cdr.new("geometry_msgs/msg/TwistWithCovariance", covariance=twist_cov))
 
 
 def _signals(run: Mapping[str, np.ndarray], topics: tuple[str, ...], names: tuple[str, ...]) -> dict[str, np.ndarray]:

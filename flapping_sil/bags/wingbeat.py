@@ -22,12 +22,12 @@ from typing import Any
 import numpy as np
 
 from flapping_sil.bags import cdr
-from flapping_sil.bags.export import tf_static_message
+from flapping_sil.bags.export import mocap_odometry, tf_static_message
 from flapping_sil.bags.reader import BagError, iter_decoded
 from flapping_sil.bags.writer import BagWriter, qos_profile
 from flapping_sil.engine.wingbeat_run import BODY_STATES, WingbeatFlight, WingbeatRun, mocap_pose
 from flapping_sil.sensors import mocap as mocap_mod
-from flapping_sil.topics import (DYNAMIC_TRANSFORM, FRAME_BASE_LINK, FRAME_IMU, FRAME_MOCAP, FRAME_ODOM, TF_RATE_HZ,
+from flapping_sil.topics import (DYNAMIC_TRANSFORM, FRAME_BASE_LINK, FRAME_IMU, FRAME_ODOM, TF_RATE_HZ,
                                  TF_STATIC_DEPTH, TOPIC_ACTUATOR_CONTROLS, TOPIC_CLOCK, TOPIC_GROUND_TRUTH, TOPIC_IMU,
                                  TOPIC_MOCAP, TOPIC_SECTION_STATE,
                                  TOPIC_TF, TOPIC_TF_STATIC, TOPIC_VELOCITY_SETPOINT, in_namespace, tf_depth, tf_every,
@@ -53,26 +53,6 @@ _QOS = {TOPIC_TF: qos_profile(depth=tf_depth(tf_every(TF_RATE_HZ, 512.0))),
 
 def _vector3(v: np.ndarray) -> Any:
     return cdr.new("geometry_msgs/msg/Vector3", x=float(v[0]), y=float(v[1]), z=float(v[2]))
-
-
-def _mocap(sample: mocap_mod.MocapSample, params: mocap_mod.MocapParams, stamp: Any) -> Any:
-    """nodes.convert.mocap_message, without rclpy: pose in mocap, its covariance from the
-    noise model, twist unknown."""
-    m = sample.measurement
-    pose = cdr.new("geometry_msgs/msg/Pose",
-                   position=cdr.new("geometry_msgs/msg/Point", **{a: float(m[mocap_mod.MOCAP_OUT_X + i])
-                                                                 for i, a in enumerate("xyz")}),
-                   orientation=cdr.new("geometry_msgs/msg/Quaternion", **{a: float(m[mocap_mod.MOCAP_OUT_QX + i])
-                                                                          for i, a in enumerate("xyzw")}))
-    cov = np.zeros(36)
-    cov[[0, 7, 14]] = params.position_noise_std ** 2
-    cov[[21, 28, 35]] = params.attitude_noise_std ** 2
-    twist_cov = np.zeros(36)
-    twist_cov[0] = -1.0
-    return cdr.new("nav_msgs/msg/Odometry", header=cdr.new("std_msgs/msg/Header", stamp=stamp, frame_id=FRAME_MOCAP),
-                   child_frame_id=FRAME_BASE_LINK, pose=cdr.new("geometry_msgs/msg/PoseWithCovariance", pose=pose,
-                                                                covariance=cov),
-                   twist=cdr.new("geometry_msgs/msg/TwistWithCovariance", covariance=twist_cov))
 
 
 def _velocity_setpoint(v: np.ndarray, stamp: Any) -> Any:
@@ -141,7 +121,7 @@ def export_flight(run: WingbeatRun, bag: str | Path, compression: str = "zstd") 
         put(TOPIC_GROUND_TRUTH, _body_state(run.body(x), cdr.stamp(ns)), ns)
         for sample in mocap.push(ns // 1_000_000_000 + (ns % 1_000_000_000) * 1e-9, mocap_pose(run.body(x))):
             exposure_ns = round(sample.exposure_time * 1e9)
-            put(TOPIC_MOCAP, _mocap(sample, run.mocap, cdr.stamp(exposure_ns)), exposure_ns)
+            put(TOPIC_MOCAP, mocap_odometry(sample.measurement, run.mocap, cdr.stamp(exposure_ns)), exposure_ns)
 
     def section() -> int:
         ns = round(plant.time * 1e9)

@@ -13,6 +13,7 @@ import numpy as np
 from flapping_sil.analysis import figures, response
 from flapping_sil.analysis.stability import stability_map
 from flapping_sil.engine.batch import simulate
+from flapping_sil.engine.distributed import Mapper, simulate_chunked
 from flapping_sil.engine.results import Results
 from flapping_sil.engine.scenario import build_runs, load_scenario
 from flapping_sil.models import nimble
@@ -22,9 +23,10 @@ REPORTED = ("theta", "theta_ref", "q", "u", "w", "dihedral", "y_dihedral_effecti
 
 
 def fly_scenario(path: Path, out: Path | None, repeats: int | None = None, seed: int | None = None,
-                 bags: Path | None = None) -> dict:
+                 bags: Path | None = None, mapper: Mapper | None = None) -> dict:
     """Fly every run of a scenario; ``bags``: also write each run as a bag on the SIL's
-    topics (``<bags>/<variant>_r<repeat>/``), to score with ``flapping-sil compare``."""
+    topics (``<bags>/<variant>_r<repeat>/``), to score with ``flapping-sil compare``;
+    ``mapper``: fly chunks of the runs through it (a Dask cluster; the same results)."""
     scenario = load_scenario(path)
     out = Path("out") / scenario.name if out is None else out
     out.mkdir(parents=True, exist_ok=True)
@@ -36,7 +38,8 @@ def fly_scenario(path: Path, out: Path | None, repeats: int | None = None, seed:
         raise ExportError(f"{taken[0]} already exists ({len(taken)} of the {len(targets)} bags do); "
                           "choose a new --bags folder")
     wall = time.perf_counter()
-    results = simulate(runs, scenario.n_ticks, scenario.settings())
+    results = (simulate(runs, scenario.n_ticks, scenario.settings()) if mapper is None
+               else simulate_chunked(runs, scenario.n_ticks, scenario.settings(), mapper))
     wall = time.perf_counter() - wall
     results.save(out / "results.npz")
     if bags is not None:
@@ -70,12 +73,13 @@ def fly_scenario(path: Path, out: Path | None, repeats: int | None = None, seed:
 
 
 def _export_bags(runs: list, results: Results, scenario, targets: list[Path]) -> None:
-    from flapping_sil.bags.export import ALL_TOPICS, TOPIC_COMMAND, export_run, run_custom_data
+    from flapping_sil.bags.export import ALL_TOPICS, TOPIC_COMMAND, TOPIC_MOCAP, export_run, run_custom_data
 
     # with the one-tick computation delay the results hold the applied command, not the published one
     topics = tuple(t for t in ALL_TOPICS if t != TOPIC_COMMAND or scenario.engine.command_delay_ticks == 0)
+    topics += (TOPIC_MOCAP,)               # the mocap node's samples, as the graph records them
     for i, (run, path) in enumerate(zip(runs, targets)):
-        export_run(results, i, path, attitude_source=run.autopilot.attitude_source, topics=topics,
+        export_run(results, i, path, attitude_source=run.autopilot.attitude_source, topics=topics, mocap=run.mocap,
                    custom_data=run_custom_data(run, {"scenario_file": str(scenario.source)}))
     print(f"{len(runs)} bags: {', '.join(str(t) for t in targets)}")
 

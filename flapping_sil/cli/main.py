@@ -1,4 +1,4 @@
-"""``flapping-sil``: simulate, fly the node graph, record, replay, recover, import, compare, score, check the paper's claims and reproduce."""
+"""``flapping-sil``: simulate, fly the node graph, record, replay, recover, import, compare, score, tune, identify, check the paper's claims and reproduce."""
 
 from __future__ import annotations
 
@@ -7,6 +7,17 @@ import sys
 from pathlib import Path
 
 from flapping_sil.config import ConfigError
+
+
+def _window(text: str) -> tuple[float, float]:
+    """``START:END`` [s] for --window."""
+    try:
+        start, end = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not START:END in seconds") from None
+    if not end > start:
+        raise argparse.ArgumentTypeError(f"{text!r}: END must be after START")
+    return start, end
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -23,6 +34,9 @@ def main(argv: list[str] | None = None) -> int:
     sim.add_argument("--seed", type=int, default=None, help="override the scenario's base seed")
     sim.add_argument("--bags", type=Path, default=None, metavar="DIR",
                      help="also write each run as a bag on the SIL's topics: DIR/<variant>_r<repeat>/")
+    sim.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="fly the runs in chunks on this Dask distributed scheduler (tcp://HOST:PORT) instead of here; "
+                          "the same results (docs/distributed.md)")
 
     smap = sub.add_parser("stability-map", help="closed-loop stability over forward speed x K_D (linearised)")
     smap.add_argument("--params", type=Path, default=None, help="plant parameter YAML (default: Table 2 CL)")
@@ -64,6 +78,35 @@ def main(argv: list[str] | None = None) -> int:
     tun.add_argument("--seed", type=int, default=0, help="the search's seed (the same seed, the same gains)")
     tun.add_argument("--generations", type=int, default=12)
     tun.add_argument("--population", type=int, default=8, help="candidates per generation, per gain")
+    tun.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="fly each generation's candidates on this Dask distributed scheduler (tcp://HOST:PORT) instead of here; "
+                          "the same results (docs/distributed.md)")
+
+    idn = sub.add_parser("identify", help="the Nimble's model parameters from flight bags (Kajak et al. 2019 §3.5): "
+                                          "b_x, b_z by least squares from trimmed flights, then l_z, I_yy (or others) "
+                                          "by global optimisation of the pitch over recorded manoeuvres")
+    idn.add_argument("--params", type=Path, default=None,
+                     help="parameter set to start from (default config/nimble/closed_loop.yaml)")
+    idn.add_argument("--trims", type=Path, nargs="+", default=[], metavar="BAG",
+                     help="bags of trimmed flights: each closed-loop set point held --min-hold-s is one trim")
+    idn.add_argument("--trim-table", type=Path, default=None, metavar="FILE",
+                     help="trim points as CSV (u,w,theta_deg,frequency_hz) or YAML (points: [...])")
+    idn.add_argument("--manoeuvres", type=Path, nargs="+", default=[], metavar="BAG",
+                     help="bags of pitch manoeuvres (the recorded dihedral and frequency drive the model)")
+    idn.add_argument("--window", type=_window, default=None, metavar="START:END",
+                     help="the part of each manoeuvre bag to fit [s of its stamps] (default: all)")
+    idn.add_argument("--free", action="append", default=None, metavar="NAME[:LO:HI]",
+                     help="a parameter to identify from the manoeuvres, repeatable (default l_z and I_yy)")
+    idn.add_argument("--trim-window-s", type=float, default=2.0, help="the end of each held set point averaged")
+    idn.add_argument("--min-hold-s", type=float, default=4.0, help="shortest held set point that counts as a trim")
+    idn.add_argument("--max-accel", type=float, default=0.3, help="m/s²: a window accelerating more is no trim")
+    idn.add_argument("--seed", type=int, default=0)
+    idn.add_argument("--generations", type=int, default=30)
+    idn.add_argument("--population", type=int, default=10, help="candidates per generation, per free parameter")
+    idn.add_argument("--out", type=Path, default=Path("out/identify"))
+    idn.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="run each generation's candidates on this Dask distributed scheduler (tcp://HOST:PORT) instead of here; "
+                          "the same results (docs/distributed.md)")
 
     fbc = sub.add_parser("wingbeat-compare", help="a recorded bag of a wingbeat-resolved robot (four-bar, RoboBee) "
                                                   "against its scenario flown in the batch loop: sections, commands, metrics")
@@ -226,11 +269,27 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "tune":
         from flapping_sil.analysis.compare import INPUT_ERRORS
         from flapping_sil.cli.tune import run_tune
+        from flapping_sil.engine.distributed import SchedulerError
 
         try:
-            return run_tune(args.requirements, args.out, args.seed, args.generations, args.population)
-        except (ConfigError, *INPUT_ERRORS) as exc:
+            return run_tune(args.requirements, args.out, args.seed, args.generations, args.population,
+                            args.scheduler)
+        except (ConfigError, SchedulerError, *INPUT_ERRORS) as exc:
             print(f"flapping-sil tune: {exc}", file=sys.stderr)
+            return 2
+    if args.command == "identify":
+        from flapping_sil.analysis.compare import INPUT_ERRORS
+        from flapping_sil.analysis.identify import IdentifyError
+        from flapping_sil.cli.identify import run_identify
+        from flapping_sil.engine.distributed import SchedulerError
+
+        try:
+            return run_identify(args.params, args.trims, args.trim_table, args.manoeuvres, args.window, args.free,
+                                args.out, seed=args.seed, generations=args.generations, population=args.population,
+                                trim_window_s=args.trim_window_s, min_hold_s=args.min_hold_s,
+                                max_accel=args.max_accel, scheduler=args.scheduler)
+        except (ConfigError, IdentifyError, SchedulerError, *INPUT_ERRORS) as exc:
+            print(f"flapping-sil identify: {exc}", file=sys.stderr)
             return 2
     if args.command == "wingbeat-compare":
         from flapping_sil.bags.reader import BagError
@@ -357,6 +416,7 @@ def main(argv: list[str] | None = None) -> int:
     from flapping_sil.bags.export import ExportError
     from flapping_sil.bags.writer import BagWriteError
     from flapping_sil.cli import fly  # heavy imports only after argument errors are out
+    from flapping_sil.engine.distributed import SchedulerError, open_mapper
 
     try:
         if args.command == "demo":
@@ -373,11 +433,13 @@ def main(argv: list[str] | None = None) -> int:
                 from flapping_sil.cli.wingbeat import simulate_scenario
 
                 return simulate_scenario(args.scenario, args.out, args.bags)
-            fly.fly_scenario(args.scenario, args.out, repeats=args.repeats, seed=args.seed, bags=args.bags)
+            with open_mapper(args.scheduler, "chunks of runs") as mapper:
+                fly.fly_scenario(args.scenario, args.out, repeats=args.repeats, seed=args.seed, bags=args.bags,
+                                 mapper=mapper)
     except ConfigError as exc:
         print(f"flapping-sil: configuration error: {exc}", file=sys.stderr)
         return 2
-    except (ExportError, BagWriteError) as exc:
+    except (ExportError, BagWriteError, SchedulerError) as exc:
         print(f"flapping-sil {args.command}: {exc}", file=sys.stderr)
         return 2
     return 0

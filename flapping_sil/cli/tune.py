@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from flapping_sil.analysis.tuning import Evaluation, load_requirements, tune
+from flapping_sil.engine.distributed import open_mapper
 
 
 def _row(name: str, e: Evaluation) -> str:
@@ -15,9 +16,11 @@ def _row(name: str, e: Evaluation) -> str:
             f"{e.overshoot_deg:.2f} | {e.oscillation_deg:.2f} | {met} |")
 
 
-def run_tune(requirements: Path, out: Path, seed: int, generations: int, population: int) -> int:
+def run_tune(requirements: Path, out: Path, seed: int, generations: int, population: int,
+             scheduler: str | None = None) -> int:
     req = load_requirements(requirements)
-    result = tune(req, seed=seed, generations=generations, population=population)
+    with open_mapper(scheduler, "candidates' flights") as mapper:
+        result = tune(req, seed=seed, generations=generations, population=population, mapper=mapper)
     nominal, best = result.nominal, result.best
     header = ("| gains | K_P | K_D [s] | least ζ | step t90 [s] | overshoot [°] | 70° oscillation [°] | meets |\n"
               "|---|---|---|---|---|---|---|---|")
