@@ -32,6 +32,7 @@ set(msg_files
   "msg/ActuatorCommand.msg"
   "msg/ActuatorControls.msg"
   "msg/AutopilotStatus.msg"
+  "msg/FaultEvent.msg"
   "msg/PilotSetpoint.msg"
 )
 rosidl_generate_interfaces(${PROJECT_NAME}

@@ -27,7 +27,7 @@ __all__ = ["KERNEL_SOURCES", "cache_dir", "kernel_fingerprint", "njit"]
 PACKAGE = Path(__file__).resolve().parent
 #: Files whose code or constants end up inside compiled kernels (globs relative to the package).
 KERNEL_SOURCES = ("_jit.py", "frames.py", "models/*.py", "sensors/*.py", "autopilot/*.py", "engine/batch.py",
-                  "engine/lockstep.py", "engine/robobee_loop.py", "engine/fourbar_loop.py")
+                  "engine/faults.py", "engine/lockstep.py", "engine/robobee_loop.py", "engine/fourbar_loop.py")
 
 
 def kernel_fingerprint(root: Path = PACKAGE) -> str:

@@ -24,6 +24,8 @@ TOPIC_STATUS = "/autopilot/status"
 TOPIC_DIAGNOSTICS = "/diagnostics"
 TOPIC_TF = "/tf"
 TOPIC_TF_STATIC = "/tf_static"
+#: The fault timeline of a run with injected faults (flapping_sil/msg/FaultEvent).
+TOPIC_FAULTS = "/faults"
 
 #: Wingbeat-resolved robots (the four-bar): the state at each wingbeat's start (the
 #: Poincaré section, nav_msgs/Odometry) and the robot-neutral actuator command
@@ -39,6 +41,8 @@ SHARED_TOPICS = (TOPIC_DIAGNOSTICS, TOPIC_TF, TOPIC_TF_STATIC)
 #: Topics each robot has under its own namespace.
 ROBOT_TOPICS = (TOPIC_IMU, TOPIC_GROUND_TRUTH, TOPIC_ACTUATOR_STATE, TOPIC_MOCAP, TOPIC_MOCAP_TICK,
                 TOPIC_SETPOINT, TOPIC_COMMAND, TOPIC_STATUS)
+#: A robot's topics that only some runs have (the fault timeline: runs with faults).
+OPTIONAL_ROBOT_TOPICS = (TOPIC_FAULTS,)
 
 
 #: A robot's progress in a multi-robot simulation (its arbitrated plant -> the clock node),
@@ -52,14 +56,18 @@ TOPIC_SIM_TICK = "/sim/tick"
 TOPIC_RECORDER_PROGRESS = "/recorder/progress"
 
 
+def _namespaced(topic: str) -> bool:
+    return topic in ROBOT_TOPICS or topic in WINGBEAT_TOPICS or topic in OPTIONAL_ROBOT_TOPICS
+
+
 def relative(topic: str) -> str:
     """The name a node uses for ``topic``: relative for a robot topic, as is for a global one."""
-    return topic.lstrip("/") if topic in ROBOT_TOPICS or topic in WINGBEAT_TOPICS else topic
+    return topic.lstrip("/") if _namespaced(topic) else topic
 
 
 def in_namespace(topic: str, namespace: str) -> str:
     """Where ``topic`` of a robot in ``namespace`` resolves (global topics do not move)."""
-    if topic not in ROBOT_TOPICS and topic not in WINGBEAT_TOPICS:
+    if not _namespaced(topic):
         return topic
     return f"/{namespace.strip('/')}{topic}" if namespace.strip("/") else topic
 
@@ -199,13 +207,15 @@ _REALTIME_LINK = TopicQos("reliable", "volatile", LAG_TICKS,
                           "on-board or simulator link: nothing lost (8 s of reader lag), no history for late joiners")
 DIAGNOSTICS_QOS = TopicQos("reliable", "transient_local", 10,
                            "a monitor that matches late still gets the last reports (a start-up failure)")
+FAULTS_QOS = TopicQos("reliable", "transient_local", 100,
+                      "a run's fault timeline (a few messages): a recorder or monitor that joins late gets all of it")
 
 TOPIC_QOS: dict[str, dict[str, TopicQos]] = {
     "lockstep": {**{t: _LOCKSTEP for t in (TOPIC_CLOCK, *ROBOT_TOPICS, *WINGBEAT_TOPICS, TOPIC_SIM_TICK)},
-                 TOPIC_DIAGNOSTICS: DIAGNOSTICS_QOS},
+                 TOPIC_DIAGNOSTICS: DIAGNOSTICS_QOS, TOPIC_FAULTS: FAULTS_QOS},
     # (a multi-robot simulation, the one user of /sim/tick, runs in lockstep only)
     "realtime": {**{t: _REALTIME_LINK for t in (TOPIC_CLOCK, *ROBOT_TOPICS, *WINGBEAT_TOPICS, TOPIC_SIM_TICK)},
-                 TOPIC_MOCAP: _REALTIME_LOSSY, TOPIC_DIAGNOSTICS: DIAGNOSTICS_QOS},
+                 TOPIC_MOCAP: _REALTIME_LOSSY, TOPIC_DIAGNOSTICS: DIAGNOSTICS_QOS, TOPIC_FAULTS: FAULTS_QOS},
 }
 
 

@@ -607,7 +607,43 @@ def test_swapped_controller_flies_the_same_contract(tmp_path):
     # a different design: not the default autopilot's commands
     run = build_runs(load_scenario(path))[0]
     default = simulate([run], n, load_scenario(path).settings(), progress=False)["cmd_filtered"][0]
-    assert np.max(np.abs(np.array([commands[k] for k in range(n)]) - default)) > 1e-6
+    flown = np.array([commands[k] for k in range(n)])
+    assert np.max(np.abs(flown - default)) > 1e-6
+    # ... but the batch engine's scheduled K_D (its start-up design) to the bit
+    from flapping_sil.autopilot.schedule import design_kd_schedule
+
+    design = design_kd_schedule(run.plant.record, run.autopilot.pd.kp)
+    scheduled = simulate([dataclasses.replace(run, kd_schedule=(design.speeds, design.kd))], n,
+                         load_scenario(path).settings(), progress=False)["cmd_filtered"][0]
+    assert np.array_equal(flown, scheduled)
+
+
+def test_scheduled_pd_flies_a_tuned_schedule_from_a_params_file_as_the_batch_engine_does(tmp_path):
+    """The params file `flapping-sil tune --schedule` writes (schedule.kd) is flown from tick 0,
+    and the graph's flight is the batch engine's with that schedule, bit for bit."""
+    from rclpy.serialization import deserialize_message
+
+    from flapping_sil.autopilot.schedule import design_kd_schedule
+    from flapping_sil.bags.reader import read_topic
+
+    path = short_scenario(tmp_path, duration=2.0)
+    scenario = load_scenario(path)
+    run = build_runs(scenario)[0]
+    speeds = design_kd_schedule(run.plant.record, run.autopilot.pd.kp).speeds
+    kd = [0.05 + 0.02 * i for i in range(len(speeds))]           # rising with speed, unlike the design
+    params = tmp_path / "scheduled_pd_params.yaml"
+    params.write_text(f"autopilot:\n  ros__parameters:\n    schedule.kd: {kd!r}\n")
+    log = io.StringIO()
+    bag = tmp_path / "bag"
+    assert run_graph(path, 0, controller="flapping_sil.nodes.scheduled_pd_node", params_file=params, bag=bag,
+                     log=log) == 0, log.getvalue()[-3000:]
+    commands = {deserialize_message(d, ActuatorCommand).tick: deserialize_message(d, ActuatorCommand).dihedral
+                for _, d in read_topic(bag, topics.TOPIC_COMMAND)}
+    flown = np.array([commands[k] for k in range(scenario.n_ticks)])
+    batch = simulate([dataclasses.replace(run, kd_schedule=(speeds, np.array(kd)))], scenario.n_ticks,
+                     scenario.settings(), progress=False)
+    assert np.array_equal(flown, batch["cmd_filtered"][0])
+    assert batch["u"][0].max() > speeds[1]                      # the flight crossed schedule points
 
 
 def test_realtime_watchdog_ends_the_run_when_the_controller_goes_silent(tmp_path):

@@ -207,3 +207,29 @@ def test_bad_requests_say_what_to_do(trim_flight, tmp_path, capsys):
     assert main(["identify", "--manoeuvres", str(tmp_path / "missing"), "--out", str(tmp_path / "x")]) == 2
     assert main(["identify", "--manoeuvres", str(no_actuators), "--out", str(tmp_path / "x")]) == 2
     assert "actuator_state" in capsys.readouterr().err
+
+
+def test_identification_from_a_bag_the_node_graph_recorded(tmp_path):
+    """The user's path itself: the node graph flies the manoeuvre with l_z 14 mm, I_yy
+    1.2e-4 (the scenario's plant overrides), the logger records it, identify reads the bag."""
+    pytest.importorskip("rclpy")
+    import io
+
+    import yaml
+
+    from flapping_sil.cli.graph import run_graph
+
+    data = yaml.safe_load((SCENARIOS / "open_loop_pitch.yaml").read_text())
+    data["plant"] = {"params": str(ROOT / "config" / "nimble" / "open_loop.yaml"),
+                     "overrides": {"cop_above_com": 0.014, "inertia_yy": 1.2e-4}}
+    data["duration_s"] = 2.0
+    path = tmp_path / "manoeuvre.yaml"
+    path.write_text(yaml.safe_dump(data))
+    log = io.StringIO()
+    assert run_graph(path, 0, bag=tmp_path / "bag", log=log) == 0, log.getvalue()[-3000:]
+    out = tmp_path / "id"
+    assert main(["identify", "--params", str(ROOT / "config" / "nimble" / "open_loop.yaml"),
+                 "--manoeuvres", str(tmp_path / "bag"), "--out", str(out)]) == 0
+    written = load_params(out / "identified_params.yaml")
+    assert written.cop_above_com == pytest.approx(0.014, rel=0.02)
+    assert written.inertia_yy == pytest.approx(1.2e-4, rel=0.02)

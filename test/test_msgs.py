@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-TYPES = ("ActuatorCommand", "PilotSetpoint", "AutopilotStatus", "ActuatorControls")
+TYPES = ("ActuatorCommand", "PilotSetpoint", "AutopilotStatus", "ActuatorControls", "FaultEvent")
 RIHS01 = re.compile(r"^RIHS01_[0-9a-f]{64}$")
 TIMEOUT_S = 30.0  # discovery takes 1-3 s here; generous for a loaded 2-core CI machine
 

@@ -6,6 +6,8 @@ gains:                       # the search box
   kp_max: 1.5
   kd_min: 0.02               # s
   kd_max: 0.4
+  cutoff_min_hz: 0           # the command filter's cut-off: both 0 = not searched (the
+  cutoff_max_hz: 0           # scenario's 15 Hz); e.g. 5 and 40 to search it too
 
 stability:                   # §4.1: the linearised closed loop (PD + 15 Hz command filter) at level-flight trims
   speed_min: 0.0             # m/s

@@ -29,7 +29,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,14 +38,16 @@ from scipy.optimize import differential_evolution
 from flapping_sil.analysis.claims import LATE_WINDOW_S, Trial, oscillation, overshoot_deg, response_time_s
 from flapping_sil.analysis.linearise import SaturatedTrimError, closed_loop_matrices, damping_ratio, linearise_trim
 from flapping_sil.analysis.trim import TrimError, level_flight_trim
+from flapping_sil.autopilot.schedule import design_kd_schedule
 from flapping_sil.config import ConfigError, build, load_yaml, param
-from flapping_sil.engine.batch import simulate
+from flapping_sil.engine.batch import RunSpec, simulate
 from flapping_sil.engine.distributed import Mapper, simulate_chunked
 from flapping_sil.engine.scenario import Scenario, build_runs, load_scenario, merge
 from flapping_sil.models.nimble import U_DIH
 from flapping_sil.paths import resolve
 
-__all__ = ["Evaluation", "Requirements", "TuneResult", "Tuner", "load_requirements", "tune"]
+__all__ = ["Evaluation", "Requirements", "TuneResult", "Tuner", "flight_measures", "load_requirements", "step_trial",
+           "tune"]
 
 FloatArray = NDArray[np.float64]
 
@@ -56,11 +58,21 @@ class GainBox:
     kp_max: float = param(1.5, lo=0.0, lo_open=True, hi=5.0, doc="largest K_P searched [rad/rad]")
     kd_min: float = param(0.02, lo=0.0, lo_open=True, hi=2.0, unit="s", doc="least K_D searched")
     kd_max: float = param(0.4, lo=0.0, lo_open=True, hi=2.0, unit="s", doc="largest K_D searched")
+    cutoff_min_hz: float = param(0.0, lo=0.0, hi=200.0, unit="Hz",
+                                 doc="least command-filter cut-off searched (both 0: not searched, the scenario's)")
+    cutoff_max_hz: float = param(0.0, lo=0.0, hi=200.0, unit="Hz", doc="largest command-filter cut-off searched")
+
+    @property
+    def searches_cutoff(self) -> bool:
+        return self.cutoff_max_hz > 0.0
 
     def validate(self, source: str, prefix: str) -> None:
         for name in ("kp", "kd"):
             if getattr(self, f"{name}_min") >= getattr(self, f"{name}_max"):
                 raise ConfigError(source, f"{prefix}{name}_min", f"must be below {name}_max")
+        if self.searches_cutoff and not 0.0 < self.cutoff_min_hz < self.cutoff_max_hz:
+            raise ConfigError(source, f"{prefix}cutoff_min_hz", "must be above 0 and below cutoff_max_hz "
+                                                                "(or both 0: the cut-off is not searched)")
 
 
 @dataclass(frozen=True)
@@ -119,7 +131,8 @@ class Evaluation:
     """One candidate against the requirements."""
 
     kp: float
-    kd: float
+    kd: float | tuple[float, ...]  # scheduled: one per schedule speed
+    cutoff_hz: float              # the command filter's cut-off
     min_damping: float            # least ζ over the speed range (−inf: no trim there)
     response_time_s: float        # NaN: the step was never reached
     overshoot_deg: float
@@ -134,10 +147,12 @@ class Evaluation:
 
 @dataclass(frozen=True)
 class TuneResult:
-    nominal: Evaluation           # the scenario's own gains
+    nominal: Evaluation           # the scenario's own gains (scheduled: the controller's start-up design)
     best: Evaluation
     evaluations: int
     generations: int
+    schedule_speeds: tuple[float, ...] = ()    # scheduled: the speeds of the K_D schedule [m/s]
+    baselines: tuple[tuple[str, Evaluation], ...] = ()   # other gains shown beside (the constant nominal K_D)
 
 
 def _scenario(name: str) -> Scenario:
@@ -150,17 +165,21 @@ class Tuner:
     range computed once, every candidate's flights in one batch per scenario (``mapper``:
     in chunks through it, e.g. a Dask cluster; the same numbers)."""
 
-    def __init__(self, requirements: Requirements, mapper: Mapper | None = None) -> None:
+    def __init__(self, requirements: Requirements, mapper: Mapper | None = None,
+                 schedule_speeds: Sequence[float] | None = None) -> None:
         self.req = requirements
         self.mapper = mapper
+        # candidates' K_D: one number, or with schedule_speeds one per speed (scheduled_pd)
+        self.schedule_speeds = None if schedule_speeds is None else np.asarray(schedule_speeds, dtype=float)
         self.step = _scenario(requirements.step.scenario)
         self.fast = _scenario(requirements.fast_flight.scenario)
         flown = merge(self.step.autopilot_data, self.step.variants[0].autopilot_overrides)
         self.nominal_gains = (float(flown["pd"]["kp"]), float(flown["pd"]["kd"]))
         self.filter_cutoff_hz = float(flown.get("command_filter", {}).get("cutoff_hz", 15.0))
         s = requirements.stability
+        self.speeds = np.linspace(s.speed_min, s.speed_max, s.points)
         self.models = []                   # (A_r, B_r) of each level-flight trim
-        for speed in np.linspace(s.speed_min, s.speed_max, s.points):
+        for speed in self.speeds:
             try:
                 self.models.append(linearise_trim(self.step.plant_params,
                                                   level_flight_trim(self.step.plant_params, float(speed))))
@@ -168,14 +187,21 @@ class Tuner:
                 self.models.append(None)   # no level flight there: it counts as unstable
         self.evaluations = 0
 
-    def min_damping(self, kp: FloatArray, kd: FloatArray) -> FloatArray:
-        """Least damping ratio over the speed range, per candidate."""
+    def min_damping(self, kp: FloatArray, kd: FloatArray, cutoff_hz: FloatArray | None = None) -> FloatArray:
+        """Least damping ratio over the speed range, per candidate; ``kd`` (S,) or, scheduled,
+        (S, G): each speed's K_D read off the schedule (linear between, held beyond);
+        ``cutoff_hz`` (S,): each candidate's filter cut-off (default the scenario's)."""
+        cutoff = np.full(kp.shape, self.filter_cutoff_hz) if cutoff_hz is None else np.asarray(cutoff_hz)
         least = np.full(kp.shape, np.inf)
-        for model in self.models:
+        for speed, model in zip(self.speeds, self.models):
             if model is None:
                 return np.full(kp.shape, -np.inf)
-            a_cl = closed_loop_matrices(model[0], model[1], kp, kd, self.filter_cutoff_hz, True, input_index=U_DIH)
-            least = np.minimum(least, damping_ratio(np.linalg.eigvals(a_cl)).min(axis=-1))
+            kd_here = kd if kd.ndim == 1 else np.array([np.interp(speed, self.schedule_speeds, row) for row in kd])
+            for c in np.unique(cutoff):            # one closed loop per cut-off, vectorised over the gains
+                at = cutoff == c
+                a_cl = closed_loop_matrices(model[0], model[1], kp[at], kd_here[at], float(c), True,
+                                            input_index=U_DIH)
+                least[at] = np.minimum(least[at], damping_ratio(np.linalg.eigvals(a_cl)).min(axis=-1))
         return least
 
     def fly(self, scenario: Scenario, gains: Sequence[tuple[float, float]], repeats: int | None = 1
@@ -185,32 +211,41 @@ class Tuner:
         same starts and timings (common random numbers: the ranking is the gains')."""
         first = dataclasses.replace(scenario, variants=scenario.variants[:1])
         repeated = build_runs(first, repeats=repeats)
-        runs = [dataclasses.replace(run, autopilot=dataclasses.replace(
-                    run.autopilot, pd=dataclasses.replace(run.autopilot.pd, kp=kp, kd=kd)),
-                    metadata={**run.metadata, "candidate": i})
-                for i, (kp, kd) in enumerate(gains) for run in repeated]
+        runs = [self._with_gains(run, *gain, candidate=i) for i, gain in enumerate(gains) for run in repeated]
         res = (simulate(runs, scenario.n_ticks, scenario.settings(), progress=False) if self.mapper is None
                else simulate_chunked(runs, scenario.n_ticks, scenario.settings(), self.mapper))
         trials: list[list[Trial]] = [[] for _ in gains]
         for i, meta in enumerate(res.metadata):
-            sig = res.run(i)
-            changes = np.flatnonzero(np.diff(sig["pitch_sp"]) != 0)
-            if not changes.size:
-                raise ConfigError(scenario.source, "pilot", "the scenario has no pitch step to judge")
-            trials[int(meta["candidate"])].append(
-                Trial(sig, int(changes[0]) + 1, int(changes[1]) + 1 if changes.size > 1 else len(sig["time"])))
+            trials[int(meta["candidate"])].append(step_trial(res.run(i), scenario.source))
         return trials
 
-    def evaluate(self, gains: Sequence[tuple[float, float]]) -> list[Evaluation]:
-        gains = [(float(kp), float(kd)) for kp, kd in gains]
+    def _with_gains(self, run: RunSpec, kp: float, kd: float | tuple[float, ...], cutoff_hz: float | None = None, *,
+                    candidate: int) -> RunSpec:
+        meta = {**run.metadata, "candidate": candidate}
+        autopilot = run.autopilot
+        if cutoff_hz is not None:
+            autopilot = dataclasses.replace(autopilot, command_filter=dataclasses.replace(autopilot.command_filter,
+                                                                                          cutoff_hz=cutoff_hz))
+        if isinstance(kd, tuple):          # scheduled: K_D set every tick from the schedule
+            pd = dataclasses.replace(autopilot.pd, kp=kp)
+            return dataclasses.replace(run, autopilot=dataclasses.replace(autopilot, pd=pd), metadata=meta,
+                                       kd_schedule=(self.schedule_speeds, np.array(kd)))
+        pd = dataclasses.replace(autopilot.pd, kp=kp, kd=kd)
+        return dataclasses.replace(run, autopilot=dataclasses.replace(autopilot, pd=pd), metadata=meta)
+
+    def evaluate(self, gains: Sequence[tuple]) -> list[Evaluation]:
+        """Each candidate (K_P, K_D[, filter cut-off]), K_D a number or, scheduled, one per
+        schedule speed; without a cut-off the scenario's."""
+        gains = [(float(g[0]), tuple(float(k) for k in g[1]) if np.ndim(g[1]) else float(g[1]),
+                  float(g[2]) if len(g) > 2 else self.filter_cutoff_hz) for g in gains]
         kp = np.array([g[0] for g in gains])
         kd = np.array([g[1] for g in gains])
-        zeta = self.min_damping(kp, kd)
+        zeta = self.min_damping(kp, kd, np.array([g[2] for g in gains]))
         steps, fasts = self.fly(self.step, gains, None), self.fly(self.fast, gains, None)
         self.evaluations += len(gains)
         r = self.req
         out = []
-        for i, (p, d) in enumerate(gains):
+        for i, (p, d, c) in enumerate(gains):
             # the worst repeat: a pair that passes one start and timing but not the next is no answer
             t90 = max(response_time_s(t) for t in steps[i])
             over = max(overshoot_deg(t) for t in steps[i])
@@ -228,27 +263,75 @@ class Tuner:
             missed = tuple(text for text, excess in ratios.items() if excess > 0.0)
             excess = sum(min(v, 10.0) if np.isfinite(v) else 10.0 for v in ratios.values())   # no trim: 10
             cost = (t90 if not math.isnan(t90) else r.step.max_response_time_s * 2) + (1.0 + excess if missed else 0.0)
-            out.append(Evaluation(p, d, float(zeta[i]), t90, over, osc, missed, float(cost)))
+            out.append(Evaluation(p, d, c, float(zeta[i]), t90, over, osc, missed, float(cost)))
         return out
 
 
+def step_trial(signals: Mapping[str, np.ndarray], source: str) -> Trial:
+    """A flight (``time``, ``theta``, ``pitch_sp`` on the tick grid) as the trial of its first
+    pitch step: from the first set-point change to the next (or the end)."""
+    changes = np.flatnonzero(np.diff(signals["pitch_sp"]) != 0)
+    if not changes.size:
+        raise ConfigError(source, "pilot", "the scenario has no pitch step to judge")
+    return Trial(signals, int(changes[0]) + 1, int(changes[1]) + 1 if changes.size > 1 else len(signals["time"]))
+
+
+def flight_measures(trial: Trial) -> dict[str, float]:
+    """What the requirements judge of one flight: the step's 90 % response time [s] and
+    overshoot [°], the oscillation 8-12 s into the hold [°] (NaN where the hold is shorter)."""
+    long_enough = (trial.k1 - trial.k0) * trial.dt >= LATE_WINDOW_S[1] - 1e-9
+    return {"response_time_s": response_time_s(trial), "overshoot_deg": overshoot_deg(trial),
+            "oscillation_deg": oscillation(trial, *LATE_WINDOW_S)[0] if long_enough else math.nan}
+
+
 def tune(requirements: Requirements, seed: int = 0, generations: int = 12, population: int = 8,
-         mapper: Mapper | None = None) -> TuneResult:
+         mapper: Mapper | None = None, schedule: bool = False, knots: int = 3) -> TuneResult:
     """The gains that meet ``requirements`` best (module docstring), by differential evolution
-    over the gain box (``population`` × 2 candidates a generation, each generation one
-    batch), seeded: the same call gives the same gains, here or through ``mapper``."""
-    tuner = Tuner(requirements, mapper)
-    nominal = tuner.evaluate([tuner.nominal_gains])[0]
+    over the gain box (``population`` × D candidates a generation, each generation one
+    batch), seeded: the same call gives the same gains, here or through ``mapper``.
+
+    ``schedule``: a K_D schedule for the scheduled_pd controller instead (K_P fixed at the
+    scenario's): one K_D per speed of the schedule that controller designs at start-up
+    (:func:`flapping_sil.autopilot.schedule.design_kd_schedule`, its ``schedule.speeds``),
+    linear between ``knots`` evenly spaced speeds whose K_D are searched in the box's K_D
+    range (a search over every speed's K_D on its own left the ones no requirement binds
+    at random, a jagged schedule: measured); the start-up design is the one to beat, the
+    constant nominal K_D is shown beside it."""
     g = requirements.gains
+    if not schedule:
+        tuner = Tuner(requirements, mapper)
+        nominal = tuner.evaluate([tuner.nominal_gains])[0]
+        bounds = [(g.kp_min, g.kp_max), (g.kd_min, g.kd_max)]
+        if g.searches_cutoff:
+            bounds.append((g.cutoff_min_hz, g.cutoff_max_hz))
+
+        def candidates(x: FloatArray) -> list:
+            return list(zip(*x))
+        baselines: tuple[tuple[str, Evaluation], ...] = ()
+        speeds: tuple[float, ...] = ()
+    else:
+        probe = Tuner(requirements, mapper)
+        kp0, kd0 = probe.nominal_gains
+        design = design_kd_schedule(build_runs(probe.step, repeats=1)[0].plant.record, kp0)
+        speeds = tuple(float(v) for v in design.speeds)
+        if not 2 <= knots <= len(speeds):
+            raise ValueError(f"knots must be between 2 and the schedule's {len(speeds)} speeds, got {knots}")
+        tuner = Tuner(requirements, mapper, speeds)
+        nominal, constant = tuner.evaluate([(kp0, tuple(design.kd)), (kp0, (kd0,) * len(speeds))])
+        bounds = [(g.kd_min, g.kd_max)] * knots
+        at = np.linspace(speeds[0], speeds[-1], knots)
+
+        def candidates(x: FloatArray) -> list:
+            return [(kp0, tuple(float(v) for v in np.interp(speeds, at, column))) for column in x.T]
+        baselines = (("constant nominal K_D", constant),)
     best: list[Evaluation] = []
 
-    def cost(x: FloatArray) -> FloatArray:               # x: (2, S), a generation
-        evaluated = tuner.evaluate(list(zip(x[0], x[1])))
+    def cost(x: FloatArray) -> FloatArray:               # x: (D, S), a generation
+        evaluated = tuner.evaluate(candidates(x))
         best.extend(evaluated)
         return np.array([e.cost for e in evaluated])
 
-    result = differential_evolution(cost, [(g.kp_min, g.kp_max), (g.kd_min, g.kd_max)], seed=seed,
-                                    maxiter=generations, popsize=population, vectorized=True, updating="deferred",
-                                    polish=False, tol=1e-3)
+    result = differential_evolution(cost, bounds, seed=seed, maxiter=generations, popsize=population,
+                                    vectorized=True, updating="deferred", polish=False, tol=1e-3)
     winner = min(best, key=lambda e: e.cost)
-    return TuneResult(nominal, winner, tuner.evaluations, int(result.nit))
+    return TuneResult(nominal, winner, tuner.evaluations, int(result.nit), speeds, baselines)

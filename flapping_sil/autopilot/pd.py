@@ -28,7 +28,7 @@ import numpy as np
 from flapping_sil._jit import njit
 from flapping_sil.config import param
 
-__all__ = ["PDParams", "initial_state", "pd_step"]
+__all__ = ["PDParams", "initial_state", "pd_step", "scheduled_gain"]
 
 # Parameter vector layout (PDParams.as_array).
 PD_P_KP = 0
@@ -121,3 +121,23 @@ def pd_step(state: np.ndarray, p: np.ndarray, theta_ref: float, q_ref: float, a_
     cmd, saturated = pd_update(state, p, theta_ref, q_ref, a_ref, theta_m, q_m, dt)
     out[PD_OUT_CMD] = cmd
     out[PD_OUT_SATURATED] = saturated
+
+
+@njit
+def scheduled_gain(x, xs, gains, n):
+    """A gain scheduled over ``x`` (the first ``n`` points ``xs``, increasing): linear
+    between points, held beyond (np.interp's rule, in one kernel for the node and the
+    batch engine alike)."""
+    if x <= xs[0]:
+        return gains[0]
+    for i in range(1, n):
+        if x <= xs[i]:
+            w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+            return gains[i - 1] + w * (gains[i] - gains[i - 1])
+    return gains[n - 1]
+
+
+@njit
+def schedule_speed(vx, vz):
+    """The speed a K_D schedule is read at: |(u, w)| of the body velocity."""
+    return math.sqrt(vx * vx + vz * vz)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flapping_sil.analysis.stability import stability_map
+from flapping_sil.autopilot.pd import scheduled_gain
 from flapping_sil.models.nimble import NimbleParams
 
 
@@ -22,7 +23,7 @@ class GainSchedule:
     kd: np.ndarray       # s
 
     def __call__(self, speed: float) -> float:
-        return float(np.interp(speed, self.speeds, self.kd))
+        return float(scheduled_gain(float(speed), self.speeds, self.kd, len(self.speeds)))
 
 
 def design_kd_schedule(params: NimbleParams, kp: float, speeds=np.linspace(0.0, 4.0, 9),

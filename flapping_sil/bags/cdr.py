@@ -18,7 +18,7 @@ from rosbags.typesys.store import Typestore
 from flapping_sil.bags.schemas import UnknownType, definition_file
 
 PROJECT_TYPES = ("flapping_sil/msg/ActuatorCommand", "flapping_sil/msg/ActuatorControls", "flapping_sil/msg/AutopilotStatus",
-                 "flapping_sil/msg/PilotSetpoint")
+                 "flapping_sil/msg/FaultEvent", "flapping_sil/msg/PilotSetpoint")
 _PRIMITIVE_DEFAULTS = {"string": "", "wstring": "", "bool": False, "float32": 0.0, "float64": 0.0}
 
 

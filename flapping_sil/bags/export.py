@@ -21,18 +21,20 @@ import dataclasses
 import json
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
 from flapping_sil.bags import cdr
 from flapping_sil.bags.writer import BagWriter, qos_profile
+from flapping_sil.engine.faults import Fault, FaultTransition, describe, timeline
 from flapping_sil.engine.results import Results
 from flapping_sil.frames import pitch_to_quaternion
 from flapping_sil.sensors import mocap as mocap_mod
-from flapping_sil.topics import (CLOCK_RATE_HZ, DYNAMIC_TRANSFORM, FRAME_BASE_LINK, FRAME_IMU, FRAME_MOCAP, FRAME_ODOM,
+from flapping_sil.topics import (CLOCK_RATE_HZ, FAULTS_QOS, DYNAMIC_TRANSFORM, FRAME_BASE_LINK, FRAME_IMU, FRAME_MOCAP, FRAME_ODOM,
                                  STATIC_TRANSFORMS, TF_RATE_HZ, TF_STATIC_DEPTH, TOPIC_ACTUATOR_STATE, TOPIC_CLOCK,
-                                 TOPIC_COMMAND, TOPIC_GROUND_TRUTH, TOPIC_IMU, TOPIC_MOCAP, TOPIC_SETPOINT, TOPIC_STATUS,
+                                 TOPIC_COMMAND, TOPIC_FAULTS, TOPIC_GROUND_TRUTH, TOPIC_IMU, TOPIC_MOCAP, TOPIC_SETPOINT,
+                                 TOPIC_STATUS,
                                  TOPIC_TF, TOPIC_TF_STATIC, clock_every, tf_depth, tf_every, topic_qos)
 
 if TYPE_CHECKING:
@@ -51,8 +53,10 @@ TOPIC_TYPES: dict[str, str] = {
 }
 #: The per-tick topics, written by default.
 ALL_TOPICS = tuple(TOPIC_TYPES)
-#: Written on request: the mocap's samples need the run's mocap parameters.
+#: Written on request: the mocap's samples need the run's mocap parameters; the fault
+#: timeline the run's faults.
 TOPIC_TYPES[TOPIC_MOCAP] = "nav_msgs/msg/Odometry"
+TOPIC_TYPES[TOPIC_FAULTS] = "flapping_sil/msg/FaultEvent"
 
 # Offered QoS as the logger records it: the lockstep graph's (topics.TOPIC_QOS), whose
 # flight the batch engine's equals.
@@ -61,6 +65,7 @@ def _offered(topic: str) -> dict:
     return qos_profile(depth=spec.depth, reliability=spec.reliability, durability=spec.durability)
 # /tf and /tf_static as tf2 offers them (common.tf_qos, common.TF_STATIC_QOS).
 _TF_STATIC_QOS = qos_profile(depth=TF_STATIC_DEPTH, durability="transient_local")
+_FAULTS_QOS = qos_profile(depth=FAULTS_QOS.depth, reliability=FAULTS_QOS.reliability, durability=FAULTS_QOS.durability)
 
 
 def _tf_qos(every: int) -> dict[str, Any]:
@@ -82,6 +87,7 @@ _SIGNALS: dict[str, tuple[str, ...]] = {
     TOPIC_STATUS: ("pitch_sp", "theta_ref", "q_ref", "a_ref", "theta_meas", "q_meas", "cmd_raw",
                    "cmd_filtered", "cmd_saturated"),
     TOPIC_MOCAP: (),
+    TOPIC_FAULTS: (),
 }
 
 
@@ -91,14 +97,16 @@ class ExportError(ValueError):
 
 def run_custom_data(run: RunSpec, extra: Mapping[str, Any] | None = None) -> dict[str, str]:
     """``custom_data`` entries describing a :class:`~flapping_sil.engine.batch.RunSpec`:
-    its metadata (scenario, variant, repeat, ...), seed, attitude source and the plant
-    and autopilot parameters (JSON), plus ``extra``."""
+    its metadata (scenario, variant, repeat, ...), seed, attitude source, the plant and
+    autopilot parameters and its faults (JSON), plus ``extra``."""
     data: dict[str, Any] = {str(k): v for k, v in run.metadata.items()}
     data["seed"] = run.seed
     data["attitude_source"] = run.autopilot.attitude_source
     data["plant"] = run.plant.name
     data["plant_parameters"] = dataclasses.asdict(run.plant.record)
     data["autopilot_parameters"] = dataclasses.asdict(run.autopilot)
+    if run.faults:
+        data["faults"] = describe(run.faults)
     data.update(extra or {})
     return {k: v if isinstance(v, str) else json.dumps(v, sort_keys=True) for k, v in data.items()}
 
@@ -107,7 +115,8 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
                topics: Iterable[str] = ALL_TOPICS, compression: str = "zstd",
                custom_data: Mapping[str, str] | None = None, control_rate_hz: float | None = None,
                every: int = 1, chunk_size: int = 1024 * 1024, tf_rate_hz: float = TF_RATE_HZ,
-               clock_rate_hz: float = CLOCK_RATE_HZ, mocap: mocap_mod.MocapParams | None = None) -> Path:
+               clock_rate_hz: float = CLOCK_RATE_HZ, mocap: mocap_mod.MocapParams | None = None,
+               faults: Sequence[Fault] = ()) -> Path:
     """Write run ``index`` of ``results`` to the new bag folder ``bag``; returns its path.
 
     Args:
@@ -130,6 +139,8 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
             ``clock_rate_hz``: the tick rate over a whole number).
         mocap: the run's mocap parameters (``RunSpec.mocap``; the covariances come from its
             noise model), needed when ``topics`` has /mocap/odometry.
+        faults: the run's faults (``RunSpec.faults``): their timeline goes to /faults as the
+            plant node sends it (each transition at its tick, before the tick's messages).
 
     Raises:
         ExportError: unknown topic or attitude source, run index out of range, a signal
@@ -137,6 +148,7 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
             cannot represent, non-string custom data, or a /tf or /clock rate the plant refuses.
         flapping_sil.bags.writer.BagWriteError: ``bag`` exists or cannot be written.
     """
+    topics = tuple(dict.fromkeys(topics)) + ((TOPIC_FAULTS,) if faults else ())
     topics = tuple(dict.fromkeys(topics))
     unknown = [t for t in topics if t not in TOPIC_TYPES]
     if unknown or not topics:
@@ -185,7 +197,8 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
     # chunks compress best
     writer = BagWriter(Path(bag), chunk_size=chunk_size, compression=compression, flush_interval_s=0.0,
                        custom_data=custom)
-    qos = {TOPIC_TF: _tf_qos(tf_ticks), TOPIC_TF_STATIC: _TF_STATIC_QOS}
+    qos = {TOPIC_TF: _tf_qos(tf_ticks), TOPIC_TF_STATIC: _TF_STATIC_QOS, TOPIC_FAULTS: _FAULTS_QOS}
+    transitions = timeline(faults, 1.0 / rate, round(float(time[-1]) * rate) + 1) if faults else []
     try:
         for topic in topics:
             writer.add_topic(topic, TOPIC_TYPES[topic], [qos.get(topic) or _offered(topic)])
@@ -196,6 +209,10 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
         next_sample = 0
         for i, (ns, tick) in enumerate(zip(stamps, ticks)):
             stamp = cdr.stamp(ns)
+            while transitions and transitions[0].tick <= tick:
+                event = transitions.pop(0)
+                at = round(event.tick * 1e9 / rate)
+                writer.write(TOPIC_FAULTS, cdr.serialize(fault_event(event, cdr.stamp(at))), at, at)
             for topic, make in makers:              # the graph's order
                 if (topic == TOPIC_TF and (not tf_ticks or tick % tf_ticks)) or (topic == TOPIC_CLOCK
                                                                                   and tick % clock_ticks):
@@ -210,6 +227,13 @@ def export_run(results: Results, index: int, bag: str | Path, *, attitude_source
     finally:
         path = writer.close()
     return path
+
+
+def fault_event(event: FaultTransition, stamp: Any) -> Any:
+    """nodes.convert.fault_message, without rclpy."""
+    return cdr.new("flapping_sil/msg/FaultEvent", header=_header(stamp), name=event.name, kind=event.kind,
+                   active=event.active, start_s=float(event.start_s), end_s=float(event.end_s),
+                   settings=event.settings_json)
 
 
 def _mocap_schedule(results: Results, index: int, rate: float) -> list[tuple[int, int, np.ndarray]]:

@@ -80,6 +80,7 @@ def _export_bags(runs: list, results: Results, scenario, targets: list[Path]) ->
     topics += (TOPIC_MOCAP,)               # the mocap node's samples, as the graph records them
     for i, (run, path) in enumerate(zip(runs, targets)):
         export_run(results, i, path, attitude_source=run.autopilot.attitude_source, topics=topics, mocap=run.mocap,
+                   faults=run.faults,
                    custom_data=run_custom_data(run, {"scenario_file": str(scenario.source)}))
     print(f"{len(runs)} bags: {', '.join(str(t) for t in targets)}")
 

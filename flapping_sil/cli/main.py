@@ -1,4 +1,4 @@
-"""``flapping-sil``: simulate, fly the node graph, record, replay, recover, import, compare, score, tune, identify, check the paper's claims and reproduce."""
+"""``flapping-sil``: simulate, fly the node graph, record, replay, recover, import, compare, score, tune, identify, robustness, check the paper's claims and reproduce."""
 
 from __future__ import annotations
 
@@ -78,6 +78,12 @@ def main(argv: list[str] | None = None) -> int:
     tun.add_argument("--seed", type=int, default=0, help="the search's seed (the same seed, the same gains)")
     tun.add_argument("--generations", type=int, default=12)
     tun.add_argument("--population", type=int, default=8, help="candidates per generation, per gain")
+    tun.add_argument("--schedule", action="store_true",
+                     help="tune the scheduled_pd controller's K_D schedule (one K_D per schedule speed) instead")
+    tun.add_argument("--verify-in-graph", action="store_true",
+                     help="fly the winner through the ROS 2 node graph too (run 0 of both scenarios, recorded)")
+    tun.add_argument("--knots", type=int, default=3, help="with --schedule: speeds whose K_D is searched "
+                                                          "(evenly spaced; linear between)")
     tun.add_argument("--scheduler", default=None, metavar="ADDRESS",
                      help="fly each generation's candidates on this Dask distributed scheduler (tcp://HOST:PORT) instead of here; "
                           "the same results (docs/distributed.md)")
@@ -106,6 +112,15 @@ def main(argv: list[str] | None = None) -> int:
     idn.add_argument("--out", type=Path, default=Path("out/identify"))
     idn.add_argument("--scheduler", default=None, metavar="ADDRESS",
                      help="run each generation's candidates on this Dask distributed scheduler (tcp://HOST:PORT) instead of here; "
+                          "the same results (docs/distributed.md)")
+
+    rob = sub.add_parser("robustness", help="the shipped controller under faults and parameter uncertainty: a "
+                                            "Monte-Carlo in the batch engine; success rate, worst cases as scenarios")
+    rob.add_argument("spec", type=Path, help="robustness spec YAML (config/robustness/nimble_step.yaml)")
+    rob.add_argument("--samples", type=int, default=None, help="override the spec's sample count")
+    rob.add_argument("--out", type=Path, default=Path("out/robustness"))
+    rob.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="fly the samples in chunks on this Dask distributed scheduler (tcp://HOST:PORT); "
                           "the same results (docs/distributed.md)")
 
     fbc = sub.add_parser("wingbeat-compare", help="a recorded bag of a wingbeat-resolved robot (four-bar, RoboBee) "
@@ -273,8 +288,8 @@ def main(argv: list[str] | None = None) -> int:
 
         try:
             return run_tune(args.requirements, args.out, args.seed, args.generations, args.population,
-                            args.scheduler)
-        except (ConfigError, SchedulerError, *INPUT_ERRORS) as exc:
+                            args.scheduler, args.schedule, args.knots, args.verify_in_graph)
+        except (ConfigError, SchedulerError, ValueError, RuntimeError, *INPUT_ERRORS) as exc:
             print(f"flapping-sil tune: {exc}", file=sys.stderr)
             return 2
     if args.command == "identify":
@@ -290,6 +305,15 @@ def main(argv: list[str] | None = None) -> int:
                                 max_accel=args.max_accel, scheduler=args.scheduler)
         except (ConfigError, IdentifyError, SchedulerError, *INPUT_ERRORS) as exc:
             print(f"flapping-sil identify: {exc}", file=sys.stderr)
+            return 2
+    if args.command == "robustness":
+        from flapping_sil.cli.robustness import run_robustness_cli
+        from flapping_sil.engine.distributed import SchedulerError
+
+        try:
+            return run_robustness_cli(args.spec, args.out, args.samples, args.scheduler)
+        except (ConfigError, SchedulerError, ValueError) as exc:
+            print(f"flapping-sil robustness: {exc}", file=sys.stderr)
             return 2
     if args.command == "wingbeat-compare":
         from flapping_sil.bags.reader import BagError

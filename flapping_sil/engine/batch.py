@@ -14,6 +14,10 @@ One control tick k at t_k = k/rate (lockstep order; the plant node follows it to
 5. the robot's mixer → actuator command, applied now or one tick later
    (``command_delay_ticks``), held over the period while the plant integrates to t_{k+1}.
 
+A run's faults (:mod:`flapping_sil.engine.faults`) act at the start of the tick: the
+plant's parameter vector of the segment in effect and the wind before step 1, the IMU
+faults on the sample of step 2, the mocap faults on its schedule before the loop.
+
 Runs are independent: the batch loops over them in parallel (numba prange), each with
 its own parameters, set points and noise, so a run's result does not depend on which
 batch it is in. The IMU's normals are drawn in the kernel from the run's own stream
@@ -35,6 +39,8 @@ from tqdm import tqdm
 
 from flapping_sil.autopilot import estimator as est
 from flapping_sil.autopilot import paparazzi as ap
+from flapping_sil.autopilot.pd import PD_P_KD, schedule_speed, scheduled_gain
+from flapping_sil.engine import faults as flt
 from flapping_sil.engine.results import Results
 from flapping_sil.engine.setpoints import MODE_OPEN_LOOP
 from flapping_sil.frames import continuous_pitch, transported_pitch
@@ -63,7 +69,7 @@ CONTROL_SIGNALS = (
 SETPOINT_NAMES = ("pitch_sp", "dihedral_sp", "freq_sp", "mode")
 SP_PITCH, SP_DIH, SP_FREQ, SP_MODE = range(4)
 # Per-run loop-carried state: integer pointers and float carries.
-PTR_NEXT_EXPOSURE, PTR_NEXT_ARRIVAL, PTR_SP_SHIFT, PTR_EVENT = range(4)
+PTR_NEXT_EXPOSURE, PTR_NEXT_ARRIVAL, PTR_SP_SHIFT, PTR_EVENT, PTR_FAULT_SEGMENT = range(5)
 CARRY_MOCAP_PITCH, CARRY_GYRO_PITCH, CARRY_MODE, CARRY_TRUTH_PITCH = range(4)
 # Event table layout: set-point tick range of the segment and its threshold [rad].
 EV_START, EV_END, EV_THRESHOLD = range(3)
@@ -84,6 +90,10 @@ class RunSpec:
     # (start, end, threshold [rad]) in run time [s]: set-point segments that end early
     # when the integrated gyro pitch reaches the threshold.
     events: Sequence[tuple[float, float, float]] = ()
+    faults: Sequence[flt.Fault] = ()      # injected faults (flapping_sil.engine.faults)
+    # K_D scheduled over the body speed |(u, w)| (speeds [m/s] increasing, K_D [s]), as the
+    # scheduled_pd controller flies it: the PD's K_D set every tick; None: the fixed K_D
+    kd_schedule: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -206,8 +216,9 @@ def _simulate(runs: Sequence[RunSpec], n_ticks: int, settings: EngineSettings, p
     # the large per-exposure arrays are written once each (first touch is what costs
     # here), and each run's schedule is dropped once copied
     mocap_noise = np.empty((n_runs, n_exp, mocap_mod.MOCAP_N_NOISE))
+    compiled = [flt.compile_faults(r.faults, r.plant, dt) for r in runs]
     for i, (r, g) in enumerate(zip(runs, generators)):
-        s = mocap_mod.mocap_schedule(r.mocap, duration, g[1])
+        s = mocap_mod.apply_mocap_faults(mocap_mod.mocap_schedule(r.mocap, duration, g[1]), compiled[i].mocap)
         j = len(s.exposure_times)
         exposure[i, :j], arrival[i, :j], dropped[i, :j], mocap_noise[i, :j] = (
             s.exposure_times, s.arrival_times, s.dropped, s.noise)
@@ -224,7 +235,24 @@ def _simulate(runs: Sequence[RunSpec], n_ticks: int, settings: EngineSettings, p
     dih = plant0.state_names.index("dihedral")
     for i in range(n_runs):
         plant0.mix(float(x[i, dih]), float(sp[sp_row[i], 0, SP_FREQ]), cmd_pending[i])
-    pointers = np.zeros((n_runs, 4), dtype=np.int64)
+    # the fault tables of every run, padded to the longest (a padded row never acts)
+    f_ticks = _stacked([c.plant_ticks for c in compiled], np.iinfo(np.int64).max, np.int64)
+    f_rows = _stacked([c.plant_rows for c in compiled], 0.0)
+    f_wind = _stacked([c.wind for c in compiled], np.inf)
+    f_wind_cols = np.stack([c.wind_columns for c in compiled])
+    f_imu = _stacked([c.imu for c in compiled], np.inf)
+    imu_held = np.zeros((n_runs, imu_mod.IMU_N_OUT))
+    # K_D schedules: (speed, K_D) rows per run and how many (0: fixed K_D)
+    kd_count = np.array([0 if r.kd_schedule is None else len(r.kd_schedule[0]) for r in runs], dtype=np.int64)
+    kd_table = np.zeros((n_runs, max(1, int(kd_count.max())), 2))
+    for i, r in enumerate(runs):
+        if r.kd_schedule is not None:
+            speeds, gains = (np.asarray(a, dtype=float) for a in r.kd_schedule)
+            if speeds.shape != gains.shape or speeds.ndim != 1 or not speeds.size or np.any(np.diff(speeds) <= 0):
+                raise ValueError(f"run {r.metadata}: kd_schedule needs as many K_D as speeds, speeds increasing")
+            kd_table[i, :speeds.size, 0], kd_table[i, :speeds.size, 1] = speeds, gains
+    pointers = np.zeros((n_runs, 5), dtype=np.int64)
+    pointers[:, PTR_FAULT_SEGMENT] = -1
     carry = np.zeros((n_runs, 4))
     carry[:, CARRY_MOCAP_PITCH] = x[:, _pitch_index(plant0)]
     carry[:, CARRY_GYRO_PITCH] = x[:, _pitch_index(plant0)]
@@ -238,7 +266,8 @@ def _simulate(runs: Sequence[RunSpec], n_ticks: int, settings: EngineSettings, p
         _run_chunk(plant0.kind, k0, k1, dt, settings.substeps, settings.command_delay_ticks, settings.record_every,
                x, plant_p, ap_state, ap_p, est_state, est_p, source, imu_state, imu_p, imu_rng,
                exposure, arrival, dropped, mocap_noise, mocap_p, mocap_out, sp, sp_row, events,
-               y_prev, cmd_pending, pointers, carry, rec)
+               y_prev, cmd_pending, pointers, carry, rec, f_ticks, f_rows, f_wind, f_wind_cols, f_imu, imu_held,
+               kd_table, kd_count)
         if bar is not None:
             bar.update((k1 - k0) * n_runs)
         k0 = k1
@@ -254,6 +283,15 @@ def _simulate(runs: Sequence[RunSpec], n_ticks: int, settings: EngineSettings, p
              "measurement": mocap_out}
     return Results(time=time, names=names, data=rec, mocap=mocap,
                    metadata=[dict(r.metadata, seed=r.seed) for r in runs], settings=settings)
+
+
+def _stacked(tables: Sequence[np.ndarray], fill: float, dtype=np.float64) -> np.ndarray:
+    """Per-run tables (rows × ...) as one array, each padded with ``fill`` rows."""
+    n = max(1, max(t.shape[0] for t in tables))
+    out = np.full((len(tables), n) + tables[0].shape[1:], fill, dtype=dtype)
+    for i, t in enumerate(tables):
+        out[i, :t.shape[0]] = t
+    return out
 
 
 def tick_at(t: float, dt: float) -> int:
@@ -276,7 +314,8 @@ def _progress(total: int, enabled: bool | None):
 def _run_chunk(kind, k0, k1, dt, n_sub, delay, record_every,
                x, plant_p, ap_state, ap_p, est_state, est_p, source, imu_state, imu_p, imu_rng,
                exposure, arrival, dropped, mocap_noise, mocap_p, mocap_out, sp, sp_row, events,
-               y_prev, cmd_pending, pointers, carry, rec):
+               y_prev, cmd_pending, pointers, carry, rec, f_ticks, f_rows, f_wind, f_wind_cols, f_imu, imu_held,
+               kd_table, kd_count):
     """Ticks k0..k1-1 of every run, in parallel over runs."""
     cfg = (dt, n_sub, delay, record_every)
     for r in numba.prange(x.shape[0]):
@@ -285,7 +324,9 @@ def _run_chunk(kind, k0, k1, dt, n_sub, delay, record_every,
         # atomic reference-count update on the shared parent array, both threads hammering
         # the same cache line, every tick (measured: a third of the loop's time).
         rows = (x[r], plant_p[r], ap_state[r], ap_p[r], est_state[r], est_p[r], imu_state[r], imu_p[r],
-                imu_rng[r], mocap_p[r], y_prev[r], cmd_pending[r])
+                imu_rng[r], mocap_p[r], y_prev[r], cmd_pending[r],
+                f_ticks[r], f_rows[r], f_wind[r], f_wind_cols[r], f_imu[r], imu_held[r],
+                kd_table[r, :, 0], kd_table[r, :, 1], kd_count[r])
         _ticks(kind, k0, k1, r, cfg, rows, source, exposure, arrival, dropped, mocap_noise, mocap_out,
                sp[sp_row[r]], events, pointers, carry, rec, scratch)
 
@@ -312,11 +353,16 @@ def _ticks(kind, k0, k1, r, cfg, rows, source, exposure, arrival, dropped, mocap
     table ``sp`` (ticks × SP_*). The loop is in here, not around a call, so the arrays
     are bound once per chunk, not once per tick."""
     dt, n_sub, delay, record_every = cfg
-    x, p, ap_state, ap_p, est_state, est_p, imu_state, imu_p, imu_rng, mocap_p, y_prev, cmd_pending = rows
+    (x, p, ap_state, ap_p, est_state, est_p, imu_state, imu_p, imu_rng, mocap_p, y_prev, cmd_pending,
+     f_ticks, f_rows, f_wind, f_wind_cols, f_imu, imu_held, kd_speeds, kd_gains, kd_n) = rows
     (work, y, y_scratch, cmd, ap_out, est_out, imu_out, mocap_meas, cmd_new, imu_z,
      y_rates, y_force, xdot, pose) = scratch
     for k in range(k0, k1):
         t = k * dt
+
+        # 0. the plant faults in effect over this tick, and the wind
+        pointers[r, PTR_FAULT_SEGMENT] = flt.plant_row_at(k, f_ticks, f_rows, pointers[r, PTR_FAULT_SEGMENT], p)
+        flt.wind_at(k, f_wind, f_wind_cols, p)
 
         # 1. plant outputs at t_k (independent of the command being applied); the pitch
         # the mocap and a truth-fed autopilot read crosses a topic as a quaternion.
@@ -332,6 +378,7 @@ def _ticks(kind, k0, k1, r, cfg, rows, source, exposure, arrival, dropped, mocap
         # 2. IMU sample and on-board estimate.
         imu_mod.imu_sample_drawn(imu_state, imu_rng, imu_z, y_rates, y_force, y[out.OUT_FLAP_FREQ],
                                  y[out.OUT_FLAP_PHASE], dt, imu_p, imu_out)
+        imu_mod.imu_apply_faults(k, f_imu, imu_out, imu_held)
         est.estimator_step(est_state, est_p, imu_out[imu_mod.IMU_OUT_GYRO + 1],
                            imu_out[imu_mod.IMU_OUT_ACCEL], imu_out[imu_mod.IMU_OUT_ACCEL + 2], dt, est_out)
 
@@ -383,6 +430,9 @@ def _ticks(kind, k0, k1, r, cfg, rows, source, exposure, arrival, dropped, mocap
         if mode != MODE_OPEN_LOOP and carry[r, CARRY_MODE] == MODE_OPEN_LOOP:
             ap.autopilot_enter(ap_state, theta_m)
         carry[r, CARRY_MODE] = mode
+        if kd_n > 0:              # scheduled_pd: K_D at this tick's true speed
+            ap_p[ap.AP_P_PD + PD_P_KD] = scheduled_gain(schedule_speed(y[out.OUT_VEL_U], y[out.OUT_VEL_W]),
+                                                        kd_speeds, kd_gains, kd_n)
         ap.autopilot_step(ap_state, ap_p, sp[idx, SP_PITCH], theta_m, q_m, dt, ap_out)
         pitch_cmd = sp[idx, SP_DIH] if mode == MODE_OPEN_LOOP else ap_out[ap.AP_OUT_CMD]
 

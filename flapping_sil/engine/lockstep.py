@@ -24,6 +24,7 @@ import numpy as np
 
 from flapping_sil.autopilot import estimator as est
 from flapping_sil.autopilot import paparazzi as ap
+from flapping_sil.engine import faults as flt
 from flapping_sil.engine.batch import ATTITUDE_SOURCES, EngineSettings, RunSpec, run_seeds, tick_at
 from flapping_sil.engine.setpoints import MODE_OPEN_LOOP
 from flapping_sil.frames import continuous_pitch, transported_pitch
@@ -43,6 +44,11 @@ class PlantSide:
         self.substeps = settings.substeps
         self.delay = settings.command_delay_ticks
         self.x = np.array(run.initial_state, dtype=float)
+        # the parameter vector this run flies, changed by its faults as it goes
+        self.faults = flt.compile_faults(run.faults, run.plant, self.dt)
+        self.p = self.plant.params.copy()
+        self._segment = -1
+        self._imu_held = np.zeros(imu_mod.IMU_N_OUT)
         imu_rng, _ = run_seeds(run.seed)
         self.imu = imu_mod.ImuStream(run.imu, imu_rng)
         self.k = 0
@@ -65,10 +71,14 @@ class PlantSide:
 
     def outputs(self) -> tuple[np.ndarray, np.ndarray]:
         """(y_k, imu_k): plant outputs and one IMU sample at the current tick."""
+        f = self.faults
+        self._segment = flt.plant_row_at(self.k, f.plant_ticks, f.plant_rows, self._segment, self.p)
+        flt.wind_at(self.k, f.wind, f.wind_columns, self.p)
         y = np.empty(self.plant.n_output)
-        self.plant.evaluate(self.x, self._pending, self.plant.params, self._xdot, y)
+        self.plant.evaluate(self.x, self._pending, self.p, self._xdot, y)
         imu = self.imu.sample(y[out.OUT_RATE_P:out.OUT_RATE_R + 1], y[out.OUT_FORCE_X:out.OUT_FORCE_Z + 1],
                               y[out.OUT_FLAP_FREQ], y[out.OUT_FLAP_PHASE], self.dt)
+        imu_mod.imu_apply_faults(self.k, f.imu, imu, self._imu_held)
         return y, imu
 
     def advance(self, command: np.ndarray) -> np.ndarray:
@@ -77,8 +87,7 @@ class PlantSide:
         command = np.asarray(command, dtype=float)
         applied = command.copy() if self.delay == 0 else self._pending.copy()
         self._pending = command.copy() if self.delay == 1 else applied
-        rk4_step(self.plant.kind, self.x, applied, self.plant.params, self.dt, self.substeps, self._work,
-                 self._y_scratch)
+        rk4_step(self.plant.kind, self.x, applied, self.p, self.dt, self.substeps, self._work, self._y_scratch)
         self.k += 1
         return applied
 
@@ -88,7 +97,7 @@ class MocapSide:
 
     def __init__(self, run: RunSpec) -> None:
         _, mocap_rng = run_seeds(run.seed)
-        self.stream = MocapStream(run.mocap, mocap_rng)
+        self.stream = MocapStream(run.mocap, mocap_rng, flt.mocap_table(run.faults))
 
     def push(self, t: float, y: np.ndarray) -> list[MocapSample]:
         return self.stream.push(t, y[out.OUT_POS_X:out.OUT_YAW + 1])

@@ -21,6 +21,7 @@ import numpy as np
 from flapping_sil.autopilot.paparazzi import AutopilotParams
 from flapping_sil.config import ConfigError, build, load_yaml, param
 from flapping_sil.engine.batch import EngineSettings, RunSpec
+from flapping_sil.engine.faults import Fault, compile_faults, parse_faults
 from flapping_sil.engine.setpoints import Profile, parse_profile
 from flapping_sil.models import nimble
 from flapping_sil.paths import resolve
@@ -28,7 +29,7 @@ from flapping_sil.sensors.imu import ImuParams
 from flapping_sil.sensors.mocap import MocapParams
 
 TOP_KEYS = {"name", "description", "duration_s", "plant", "autopilot", "sensors", "engine",
-            "pilot", "repeats", "variants"}
+            "pilot", "repeats", "variants", "faults"}
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,7 @@ class Scenario:
     profile: Profile                        # segments, or set points from a bag
     repeats: RepeatSpec
     variants: tuple[Variant, ...]
+    faults: tuple[Fault, ...] = ()          # injected into every run (flapping_sil.engine.faults)
 
     @property
     def n_ticks(self) -> int:
@@ -164,9 +166,15 @@ def load_scenario(path: str | Path) -> Scenario:
     if len(set(names)) != len(names):
         raise ConfigError(src, "variants", f"variant names must be unique, got {names}")
 
+    faults = parse_faults(data.get("faults"), src)
+    try:     # what the robot cannot take (a propulsor it lacks, a wind axis it does not model)
+        compile_faults(faults, nimble.NimblePlant(plant_params), 1.0 / engine.control_rate_hz)
+    except ConfigError as exc:
+        raise ConfigError(src, f"faults ({exc.source}).{exc.key}", exc.problem) from None
+
     return Scenario(str(data["name"]), str(data.get("description", "")), float(duration), src,
                     plant_params, configurations, ap_data, imu, mocap, engine, profile, repeats,
-                    tuple(variants))
+                    tuple(variants), faults)
 
 
 def build_runs(scenario: Scenario, repeats: int | None = None, seed: int | None = None) -> list[RunSpec]:
@@ -205,6 +213,7 @@ def build_runs(scenario: Scenario, repeats: int | None = None, seed: int | None 
                 metadata={"scenario": scenario.name, "variant": variant.name, "repeat": ri,
                           "setpoint_delay_s": delay},
                 events=tuple((start + delay, end + delay, threshold) for start, end, threshold in events),
+                faults=scenario.faults,
             ))
     return runs
 

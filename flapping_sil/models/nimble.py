@@ -28,11 +28,18 @@ Actuators (§3.4): dihedral servo H(s) = ω_n²/(s² + 2ζω_n s + ω_n²) with 
 clipped to ±γ_max; each wing pair's flapping frequency 1/(τ s + 1) with the command
 clipped to [f_min, f_max]. The linear thrust fit is kept non-negative per wing pair
 (below ≈3.9 Hz it would pull).
+
+Faults (flapping_sil.engine.faults, :func:`nimble_fault_params`) enter through the tail
+of the parameter vector: a wind (world x, z) replaces u, w by the air-relative u_air,
+w_air in the aerodynamics (drag and Eq. 17), a thrust factor per wing pair scales Eq. 15,
+a stuck servo holds the dihedral; a slow servo (ω_n scaled) and a CoM shift (l_z, x0 and
+I_yy as for a battery configuration) change the ordinary parameters.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,7 +49,7 @@ import numpy as np
 from flapping_sil._jit import njit
 from flapping_sil.config import ConfigError, build, load_yaml, param
 from flapping_sil.models import plant as out
-from flapping_sil.models.plant import N_RIGID_BODY_OUTPUTS, PLANT_NIMBLE, Plant
+from flapping_sil.models.plant import N_RIGID_BODY_OUTPUTS, PLANT_NIMBLE, Plant, PlantFaultEffects
 
 # State vector layout.
 STATE_NAMES = ("x", "z", "u", "w", "theta", "q", "dihedral", "dihedral_rate",
@@ -63,10 +70,13 @@ Y_MOMENT = N_RIGID_BODY_OUTPUTS + 3
 Y_FX = N_RIGID_BODY_OUTPUTS + 4
 Y_FZ = N_RIGID_BODY_OUTPUTS + 5
 
-# Parameter vector layout (see NimbleParams.as_array).
+# Parameter vector layout (see NimbleParams.as_array); the last five are the fault state
+# (flapping_sil.engine.faults) the engine writes while a run flies: wind (world x, z),
+# each wing pair's thrust factor, the servo stuck (1) or not (0).
 (P_MASS, P_INERTIA, P_BX, P_BZ, P_LW, P_LZ, P_X0, P_WN, P_ZETA, P_DIH_LIMIT, P_CCORR,
- P_TAU, P_C1, P_C2, P_FMIN, P_FMAX, P_G, P_DRAG_QS, P_PHI_R) = range(19)
-N_PARAMS = 19
+ P_TAU, P_C1, P_C2, P_FMIN, P_FMAX, P_G, P_DRAG_QS, P_PHI_R,
+ P_WIND_X, P_WIND_Z, P_THRUST_GAIN_L, P_THRUST_GAIN_R, P_SERVO_STUCK) = range(24)
+N_PARAMS = 24
 
 #: ``drag_model`` values: the paper's linear drag, and the quasi-steady continuation.
 DRAG_MODELS = ("linear", "quasi_steady")
@@ -137,6 +147,7 @@ class NimbleParams:
             self.thrust_c1, self.thrust_c2, self.freq_min_hz, self.freq_max_hz, self.gravity,
             float(DRAG_MODELS.index(self.drag_model)),
             math.radians(self.flap_amplitude_deg) * self.wing_length,
+            0.0, 0.0, 1.0, 1.0, 0.0,          # no wind, full thrust, servo free
         ], dtype=np.float64)
 
     def wing_speed(self, frequency: float) -> float:
@@ -186,6 +197,22 @@ def flap_drag(b, v, freq, phi_r, quasi_steady):
     return -k * (speed * speed + v * v) * math.copysign(1.0, v), -2.0 * k * abs(v)
 
 
+def nimble_fault_params(params: NimbleParams, effects: PlantFaultEffects) -> np.ndarray:
+    """The parameter vector with plant faults in effect (module docstring): the CoM shift
+    as a :class:`MassConfiguration` (its battery-as-point-mass assumption), the servo's
+    ω_n times ``actuator_bandwidth``, each wing pair's thrust factor, the servo stuck."""
+    if effects.com_forward or effects.com_down:
+        params = MassConfiguration(com_forward=effects.com_forward, com_down=effects.com_down).apply(params)
+    p = params.as_array()
+    p[P_WN] *= effects.actuator_bandwidth
+    gains = effects.thrust_gains or (1.0, 1.0)
+    if len(gains) != 2:
+        raise ValueError("the Nimble has two wing pairs: thrust faults name left, right or both")
+    p[P_THRUST_GAIN_L], p[P_THRUST_GAIN_R] = gains
+    p[P_SERVO_STUCK] = 1.0 if effects.actuator_stuck else 0.0
+    return p
+
+
 def hover_frequency(params: NimbleParams) -> float:
     """Frequency with T(f) = 2 (c1 f + c2) = m g (Kajak et al. 2019 §3.6, Eq. 15)."""
     return (0.5 * params.mass * params.gravity - params.thrust_c2) / params.thrust_c1
@@ -205,36 +232,51 @@ def nimble_evaluate(x, cmd, p, xdot, y):
     m = p[P_MASS]
     g = p[P_G]
 
-    # Actuators, §3.4: clipped commands into the servo and flapping dynamics.
+    # Actuators, §3.4: clipped commands into the servo and flapping dynamics; a stuck
+    # servo (fault) holds its angle whatever the command.
     lim = p[P_DIH_LIMIT]
     gam_cmd = min(max(cmd[U_DIH], -lim), lim)
     wn = p[P_WN]
-    gam_acc = wn * wn * (gam_cmd - gam_servo) - 2.0 * p[P_ZETA] * wn * gam_rate
+    if p[P_SERVO_STUCK] != 0.0:
+        # jammed: the angle holds, and the rate the servo had bleeds off through its
+        # damping term alone (no spring), so it is near zero when freed
+        gam_acc = -2.0 * p[P_ZETA] * wn * gam_rate
+        gam_rate = 0.0
+    else:
+        gam_acc = wn * wn * (gam_cmd - gam_servo) - 2.0 * p[P_ZETA] * wn * gam_rate
     fmin = p[P_FMIN]
     fmax = p[P_FMAX]
     f_left_rate = (min(max(cmd[U_FL], fmin), fmax) - f_left) / p[P_TAU]
     f_right_rate = (min(max(cmd[U_FR], fmin), fmax) - f_right) / p[P_TAU]
 
-    # Thrust along body +z, Eq. 15 per wing pair; drag scales with the mean frequency.
-    thrust = max(p[P_C1] * f_left + p[P_C2], 0.0) + max(p[P_C1] * f_right + p[P_C2], 0.0)
+    # Thrust along body +z, Eq. 15 per wing pair (times its fault factor); drag scales with
+    # the mean frequency.
+    thrust = (p[P_THRUST_GAIN_L] * max(p[P_C1] * f_left + p[P_C2], 0.0)
+              + p[P_THRUST_GAIN_R] * max(p[P_C1] * f_right + p[P_C2], 0.0))
     freq = 0.5 * (f_left + f_right)
     quasi_steady = p[P_DRAG_QS] != 0.0
     phi_r = p[P_PHI_R]
 
+    sin_t = math.sin(theta)
+    cos_t = math.cos(theta)
+    # The air's velocity in the body axes: aerodynamics (drag, Eq. 17's speed) see the
+    # velocity relative to the wind (world x, z; zero without a wind fault), the
+    # kinematics the velocity over the ground. The wind is held over a tick, and the
+    # rotation of its body components is left out of dl_d/dt.
+    u_air = u - (cos_t * p[P_WIND_X] - sin_t * p[P_WIND_Z])
+    w_air = w - (sin_t * p[P_WIND_X] + cos_t * p[P_WIND_Z])
+
     # CoP geometry, Eq. 17-18.
     ccorr = p[P_CCORR]
-    gam = gam_servo + ccorr * u
+    gam = gam_servo + ccorr * u_air
     lw_cos = p[P_LW] * math.cos(gam)
     l_d = p[P_LW] * math.sin(gam)
     r_x = p[P_X0] - l_d
     r_z = p[P_LZ]
 
-    sin_t = math.sin(theta)
-    cos_t = math.cos(theta)
-
     # Eq. 12 solved for du/dt, with dl_d/dt = l_w cos γ (dγ_servo/dt + c_corr du/dt):
     # u_CoP = a − c du/dt and m du/dt = m (−q w + g sin θ) + D(u_CoP).
-    a = u + r_z * q - lw_cos * gam_rate
+    a = u_air + r_z * q - lw_cos * gam_rate
     c = lw_cos * ccorr
     body = m * (-q * w + g * sin_t)
     bxf = p[P_BX] * freq
@@ -251,8 +293,8 @@ def nimble_evaluate(x, cmd, p, xdot, y):
                 break
     l_d_rate = lw_cos * (gam_rate + ccorr * u_dot)
 
-    force_x, _ = flap_drag(p[P_BX], u + r_z * q - l_d_rate, freq, phi_r, quasi_steady)
-    force_z, _ = flap_drag(p[P_BZ], w - r_x * q, freq, phi_r, quasi_steady)
+    force_x, _ = flap_drag(p[P_BX], u_air + r_z * q - l_d_rate, freq, phi_r, quasi_steady)
+    force_z, _ = flap_drag(p[P_BZ], w_air - r_x * q, freq, phi_r, quasi_steady)
     force_z += thrust
     moment = r_z * force_x - r_x * force_z
 
@@ -328,6 +370,9 @@ def NimblePlant(params: NimbleParams | None = None) -> Plant:
         record=params,
         input_bounds=((-math.radians(params.dihedral_limit_deg), math.radians(params.dihedral_limit_deg)),
                       (params.freq_min_hz, params.freq_max_hz), (params.freq_min_hz, params.freq_max_hz)),
+        fault_params=functools.partial(nimble_fault_params, params),
+        wind_columns=(P_WIND_X, -1, P_WIND_Z),
+        propulsors=("left", "right"),
     )
 
 

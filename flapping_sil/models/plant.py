@@ -54,6 +54,19 @@ PLANT_FOURBAR = 2
 
 
 @dataclass(frozen=True)
+class PlantFaultEffects:
+    """The plant faults in effect at one time (flapping_sil.engine.faults), robot-neutral:
+    each propulsor's thrust factor (in the plant's ``propulsors`` order; empty: all 1),
+    the attitude actuator's bandwidth factor and whether it is stuck, a CoM shift [m]."""
+
+    thrust_gains: tuple[float, ...] = ()
+    actuator_bandwidth: float = 1.0
+    actuator_stuck: bool = False
+    com_forward: float = 0.0
+    com_down: float = 0.0
+
+
+@dataclass(frozen=True)
 class Plant:
     """A robot model: metadata, parameter vector and kernels (see module docstring)."""
 
@@ -73,6 +86,12 @@ class Plant:
     input_bounds: tuple[tuple[float, float], ...] = ()
     step: Callable[..., Any] | None = None
     flow: Callable[..., Any] | None = None
+    # Faults (flapping_sil.engine.faults): the parameter vector with plant faults in effect
+    # (None: the robot takes none), where the world wind (x, y, z) goes in that vector
+    # (-1: not modelled), and the propulsors a thrust fault can name.
+    fault_params: Callable[[PlantFaultEffects], np.ndarray] | None = None
+    wind_columns: tuple[int, int, int] = (-1, -1, -1)
+    propulsors: tuple[str, ...] = ()
 
     @property
     def n_state(self) -> int:

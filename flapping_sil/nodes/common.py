@@ -27,6 +27,7 @@ from flapping_sil.topics import LAG_TICKS, TOPIC_CLOCK, TOPIC_DIAGNOSTICS, TOPIC
 # in one domain), /clock, /diagnostics, /tf and /tf_static global (flapping_sil/topics.py).
 (TOPIC_IMU, TOPIC_GROUND_TRUTH, TOPIC_ACTUATOR_STATE, TOPIC_MOCAP, TOPIC_MOCAP_TICK, TOPIC_SETPOINT, TOPIC_COMMAND,
  TOPIC_STATUS) = (topics.relative(t) for t in topics.ROBOT_TOPICS)
+TOPIC_FAULTS = topics.relative(topics.TOPIC_FAULTS)
 
 
 def qos_profile(spec: topics.TopicQos) -> QoSProfile:

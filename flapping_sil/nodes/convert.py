@@ -19,9 +19,13 @@ import numpy as np
 from geometry_msgs.msg import TransformStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Header
 from tf2_msgs.msg import TFMessage
 
+from flapping_sil.engine.faults import FaultTransition
+
 from flapping_sil.frames import continuous_pitch, pitch_to_quaternion
+from flapping_sil.msg import FaultEvent
 from flapping_sil.models import plant as out
 from flapping_sil.sensors import imu as imu_mod
 from flapping_sil.sensors import mocap as mocap_mod
@@ -184,6 +188,13 @@ def mocap_message(sample: mocap_mod.MocapSample, stamp, params: mocap_mod.MocapP
     msg.pose.covariance = cov.tolist()
     msg.twist.covariance[0] = -1.0
     return msg
+
+
+def fault_message(transition: FaultTransition, stamp) -> FaultEvent:
+    """A fault starting or ending (flapping_sil.engine.faults.FaultTransition)."""
+    return FaultEvent(header=Header(stamp=stamp), name=transition.name, kind=transition.kind,
+                      active=transition.active, start_s=float(transition.start_s), end_s=float(transition.end_s),
+                      settings=transition.settings_json)
 
 
 def actuator_state_message(x: np.ndarray, state_names, stamp) -> JointState:

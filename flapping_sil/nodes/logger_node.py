@@ -56,7 +56,7 @@ from flapping_sil.bags.progress import ProgressError, RecorderProgress
 from flapping_sil.bags.schemas import UnknownType
 from flapping_sil.bags.writer import INFINITE, BagWriteError, BagWriter, qos_profile
 from flapping_sil.config import ConfigError
-from flapping_sil.msg import ActuatorCommand, AutopilotStatus, PilotSetpoint
+from flapping_sil.msg import ActuatorCommand, AutopilotStatus, FaultEvent, PilotSetpoint
 from flapping_sil.nodes import common
 from flapping_sil.nodes.step_gate import PROGRESS_QOS
 
@@ -77,6 +77,7 @@ TOPICS = {
     sil_topics.TOPIC_DIAGNOSTICS: (DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray", False),
     sil_topics.TOPIC_TF: (TFMessage, "tf2_msgs/msg/TFMessage", False),
     sil_topics.TOPIC_TF_STATIC: (TFMessage, "tf2_msgs/msg/TFMessage", False),
+    sil_topics.TOPIC_FAULTS: (FaultEvent, "flapping_sil/msg/FaultEvent", False),
 }
 
 
@@ -219,7 +220,8 @@ class LoggerNode(Node):
         # the SIL's topics where this logger's namespace (or each robot's) and remappings put them:
         # resolved -> root name
         if namespaces:
-            self.sil_topics = {self.resolve_topic_name(t): t for t in TOPICS if t not in sil_topics.ROBOT_TOPICS}
+            robot_topics = sil_topics.ROBOT_TOPICS + sil_topics.OPTIONAL_ROBOT_TOPICS
+            self.sil_topics = {self.resolve_topic_name(t): t for t in TOPICS if t not in robot_topics}
             for namespace in namespaces:
                 try:
                     valid = bool(namespace.strip("/")) and validate_namespace("/" + namespace.strip("/"))
@@ -228,7 +230,7 @@ class LoggerNode(Node):
                 if not valid:
                     raise ConfigError(self.get_name(), "namespaces", f"{namespace!r} is not a robot namespace "
                                                                      "(e.g. /nimble1)")
-                self.sil_topics.update({sil_topics.in_namespace(t, namespace): t for t in sil_topics.ROBOT_TOPICS})
+                self.sil_topics.update({sil_topics.in_namespace(t, namespace): t for t in robot_topics})
         else:
             self.sil_topics = {self.resolve_topic_name(sil_topics.relative(t)): t for t in TOPICS}
         self.selection = TopicSelection.parse(topics.value, self.get_parameter("regex").value,
@@ -265,8 +267,16 @@ class LoggerNode(Node):
             self.fail(f"cannot create bag {self.bag}: {_reason(exc)}", listener_wait_s=5.0)
             return
         for topic, root in self.sil_topics.items():
+            optional = root in sil_topics.OPTIONAL_ROBOT_TOPICS
+            if optional and not (self.plan is not None and self.plan.run.faults):
+                continue            # the fault timeline: only a run with faults has one
             if self.selection.wants(topic):
                 self.subscribe(topic, TOPICS[root][1], [known_offered(root, self.mode)])
+                if optional and topic in self._subs:
+                    # in the bag from the start (its one publisher's QoS is known): a topic first
+                    # registered at close, after the last message, would sit in an empty chunk,
+                    # which the mcap writer drops while its summary still lists the channel
+                    self._register(topic)
         # lockstep: each robot's plant waits for what we have received (back-pressure)
         if self.mode == "lockstep":
             for namespace in namespaces or [self.get_namespace()]:

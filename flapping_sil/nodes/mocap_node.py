@@ -15,6 +15,7 @@ from rclpy.node import Node
 from std_msgs.msg import UInt64MultiArray
 
 from flapping_sil.engine.batch import run_seeds
+from flapping_sil.engine.faults import mocap_table
 from flapping_sil.nodes import common, convert
 from flapping_sil.sensors.mocap import MocapStream
 from flapping_sil.topics import Frames
@@ -29,7 +30,7 @@ class MocapNode(Node):
         _, rng = run_seeds(self.plan.run.seed)
         self.params = self.plan.run.mocap
         self.frames = Frames.of(self.get_namespace())      # the pose of this robot's base_link
-        self.stream = MocapStream(self.params, rng)
+        self.stream = MocapStream(self.params, rng, mocap_table(self.plan.run.faults))   # the scenario's mocap faults
         theta0 = float(self.plan.run.initial_state[self.plan.run.plant.state_names.index("theta")])
         self.pitch = convert.PitchUnwrapper(theta0)
         self.next_tick = 0

@@ -38,9 +38,10 @@ from sensor_msgs.msg import Imu, JointState
 from tf2_msgs.msg import TFMessage
 
 from flapping_sil import topics
+from flapping_sil.engine.faults import timeline
 from flapping_sil.engine.lockstep import PlantSide
 from flapping_sil.engine.realtime import CommandTimeline, TimingReport
-from flapping_sil.msg import ActuatorCommand
+from flapping_sil.msg import ActuatorCommand, FaultEvent
 from flapping_sil.nodes import common, convert
 from flapping_sil.nodes.clock_node import ArbitratedClock
 from flapping_sil.nodes.step_gate import RecorderGate
@@ -165,6 +166,12 @@ class PlantNode(Node):
         # as tf2's static broadcaster: once, now; transient local keeps it for whoever joins later
         self.pub_tf_static = self.create_publisher(TFMessage, common.TOPIC_TF_STATIC, common.TF_STATIC_QOS)
         self.pub_tf_static.publish(convert.tf_static_message(common.stamp_of_tick(0, self.plan.dt), self.frames))
+        # the run's fault timeline (only a run with faults has the topic), each transition once, at its tick
+        self.fault_events: dict[int, list] = {}
+        for event in timeline(self.plan.run.faults, self.plan.dt, self.plan.n_ticks):
+            self.fault_events.setdefault(event.tick, []).append(event)
+        self.pub_faults = self.create_publisher(FaultEvent, common.TOPIC_FAULTS, qos(common.TOPIC_FAULTS)) \
+            if self.plan.run.faults else None
         self.create_subscription(ActuatorCommand, common.TOPIC_COMMAND, self.on_command, qos(common.TOPIC_COMMAND))
         self.wall_start = time.perf_counter()
         # the watchdog measures the controller's silence from here: its last command, or in
@@ -307,6 +314,8 @@ class PlantNode(Node):
         k = self.side.k
         stamp = common.stamp_of_tick(k, self.plan.dt)
         y, imu = self.side.outputs()
+        for event in self.fault_events.pop(k, ()):          # popped: a tick sent again sends none again
+            self.pub_faults.publish(convert.fault_message(event, stamp))
         if self.clock is not None:
             self.clock.report(k)
         messages = [] if self.clock is not None or k % self.clock_every else [(self.pub_clock, Clock(clock=stamp))]

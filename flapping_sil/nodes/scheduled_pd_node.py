@@ -19,7 +19,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
 from flapping_sil.autopilot import paparazzi as ap
-from flapping_sil.autopilot.pd import PD_P_KD
+from flapping_sil.autopilot.pd import PD_P_KD, schedule_speed
 from flapping_sil.autopilot.schedule import GainSchedule, design_kd_schedule
 from flapping_sil.nodes import common
 from flapping_sil.nodes.autopilot_node import AutopilotNode
@@ -68,7 +68,7 @@ class ScheduledPDNode(AutopilotNode):
     def on_speed(self, msg: Odometry) -> None:
         k = common.tick_of_stamp(msg.header.stamp, self.plan.dt)
         v = msg.twist.twist.linear
-        self.speed[k] = (v.x ** 2 + v.z ** 2) ** 0.5
+        self.speed[k] = schedule_speed(v.x, v.z)
         self.on_truth(msg)
 
     def before_step(self, k: int) -> None:

@@ -89,6 +89,12 @@ IMU_OUT_GYRO = 0       # 0..2: measured angular rate x, y, z [rad/s]
 IMU_OUT_ACCEL = 3      # 3..5: measured specific force x, y, z [m/s²]
 IMU_N_OUT = 6
 
+# Fault table rows (flapping_sil.engine.faults): start tick, end tick, kind, then the
+# bias added to gyro x, y, z and accel x, y, z.
+IMU_FAULT_BIAS = 0
+IMU_FAULT_DROPOUT = 1
+IMU_FAULT_WIDTH = 9
+
 # Standard normals per sample (columns of draw_noise), and at init.
 IMU_Z_GYRO_WHITE = 0
 IMU_Z_ACCEL_WHITE = 3
@@ -390,3 +396,23 @@ class ImuStream:
         imu_sample_drawn(self.state, self._rng.state, self._z, self._omega, self._force,
                          float(flap_freq), float(flap_phase), dt, self._p, out)
         return out
+
+
+@njit
+def imu_apply_faults(k, table, out, held):
+    """Faults on the IMU sample ``out`` of tick ``k`` (rows of ``table`` active at k, see
+    IMU_FAULT_*): biases added; during a dropout the last delivered sample ``held`` is
+    delivered again (the sensor still runs: its noise streams advance as without the
+    fault). ``held`` becomes the delivered sample; at tick 0 the sample is always new."""
+    dropout = False
+    for i in range(table.shape[0]):
+        if table[i, 0] <= k < table[i, 1]:
+            if table[i, 2] == IMU_FAULT_BIAS:
+                for j in range(IMU_N_OUT):
+                    out[j] += table[i, 3 + j]
+            else:
+                dropout = True
+    if dropout and k > 0:
+        out[:] = held
+    else:
+        held[:] = out

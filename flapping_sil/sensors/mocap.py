@@ -55,7 +55,8 @@ from flapping_sil.config import ConfigError, build, load_yaml, param
 from flapping_sil.sensors.noise import check_fields, draw_standard_normals, require_generator
 
 __all__ = [
-    "MocapParams", "MocapSchedule", "MocapSample", "MocapStream", "load_mocap_params",
+    "MocapParams", "MocapSchedule", "MocapSample", "MocapStream", "apply_mocap_faults", "load_mocap_params",
+    "mocap_fault_effect",
     "gilbert_elliott_transitions", "noise_per_sample", "exposure_time", "mocap_schedule",
     "mocap_measure", "mocap_measure_schedule", "white_noise_std",
 ]
@@ -75,6 +76,11 @@ MOCAP_OUT_X, MOCAP_OUT_Y, MOCAP_OUT_Z = 0, 1, 2            # world position [m]
 MOCAP_OUT_ROLL, MOCAP_OUT_PITCH, MOCAP_OUT_YAW = 3, 4, 5   # Euler angles (ZYX) [rad]
 MOCAP_OUT_QX, MOCAP_OUT_QY, MOCAP_OUT_QZ, MOCAP_OUT_QW = 6, 7, 8, 9  # geometry_msgs order
 MOCAP_N_OUT = 10
+
+# Fault windows (flapping_sil.engine.faults): start, end [s of exposure time], kind, extra latency [s].
+MOCAP_FAULT_DROPOUT = 0
+MOCAP_FAULT_LATENCY = 1
+MOCAP_FAULT_WIDTH = 4
 
 # Standard normals per exposure (columns of MocapSchedule.noise).
 MOCAP_Z_POS = 0        # 0..2: position x, y, z
@@ -266,6 +272,39 @@ def mocap_schedule(params: MocapParams, duration_s: float, rng: np.random.Genera
     return MocapSchedule(times, arrivals, dropped, noise)
 
 
+def mocap_fault_effect(t_e: float, faults: np.ndarray) -> tuple[bool, float]:
+    """(lost, extra latency [s]) of the exposure at ``t_e`` under the fault windows
+    ``faults`` (rows MOCAP_FAULT_*: start, end, kind, extra)."""
+    lost = False
+    extra = 0.0
+    for start, end, kind, add in faults:
+        if start <= t_e < end:
+            if kind == MOCAP_FAULT_DROPOUT:
+                lost = True
+            else:
+                extra += add
+    return lost, extra
+
+
+def apply_mocap_faults(schedule: MocapSchedule, faults: np.ndarray) -> MocapSchedule:
+    """The schedule with the fault windows applied (:func:`mocap_fault_effect`): lost
+    exposures dropped, late ones later, and arrivals kept in exposure order (a late
+    sample holds back those behind it, lost or not), as :class:`MocapStream` delivers them."""
+    if faults.shape[0] == 0:
+        return schedule
+    arrivals = schedule.arrival_times.copy()
+    dropped = schedule.dropped.copy()
+    last = -math.inf
+    for j, t_e in enumerate(schedule.exposure_times):
+        lost, extra = mocap_fault_effect(float(t_e), faults)
+        last = max(float(arrivals[j]) + extra, last)
+        arrivals[j] = last
+        dropped[j] = dropped[j] or lost
+    for arr in (arrivals, dropped):
+        arr.flags.writeable = False
+    return MocapSchedule(schedule.exposure_times, arrivals, dropped, schedule.noise)
+
+
 # ----------------------------------------------------------------------------- kernels
 @njit
 def mocap_measure(pose_a, pose_b, t_a, t_b, t_e, noise_row, p, out):
@@ -362,8 +401,10 @@ class MocapStream:
     been reached, in exposure order; lost samples never arrive.
     """
 
-    def __init__(self, params: MocapParams, rng: np.random.Generator) -> None:
+    def __init__(self, params: MocapParams, rng: np.random.Generator, faults: np.ndarray | None = None) -> None:
         self.params = params
+        self._faults = np.zeros((0, MOCAP_FAULT_WIDTH)) if faults is None else np.asarray(faults, dtype=float)
+        self._last_arrival = -math.inf
         self._p = params.as_array()
         self._rng = require_generator(rng)
         self._c_start, self._c_gb, self._c_bg = _chain_thresholds(params)
@@ -393,14 +434,15 @@ class MocapStream:
             z = self._rng.standard_normal(MOCAP_N_NOISE)
             self._lost = bool(_chain_step(self._next == 0, self._lost, z[MOCAP_Z_DROPOUT],
                                           self._c_start, self._c_gb, self._c_bg))
-            if not self._lost:
+            fault_lost, extra = mocap_fault_effect(t_e, self._faults)
+            self._last_arrival = max(t_e + self.params.latency_s + extra, self._last_arrival)
+            if not (self._lost or fault_lost):
                 out = np.empty(MOCAP_N_OUT)
                 if first_tick:
                     mocap_measure(self._pose, self._pose, t, t, t_e, z, self._p, out)
                 else:
                     mocap_measure(self._pose_prev, self._pose, self._t_prev, t, t_e, z, self._p, out)
-                self._pending.append(
-                    MocapSample(self._next, t_e, t_e + self.params.latency_s, out))
+                self._pending.append(MocapSample(self._next, t_e, self._last_arrival, out))
             self._next += 1
         self._pose_prev[:] = self._pose
         self._t_prev = t
