@@ -1032,8 +1032,9 @@ def test_a_default_qos_subscriber_gets_the_lockstep_imu(tmp_path):
     # a depth-10 reader slower than the graph some between; none are held back
     assert early[0] <= 1 and max(early) == n - 1, (early[:5], max(early))
     assert len(early) >= 0.3 * n, len(early)
-    # (discovery of a new participant takes a moment; a 4096-deep history sent nothing at all)
-    assert late and late[0][1] - joined_at[0] < 3.0 and late[-1][0] == n - 1, (late[:3], joined_at)
+    # (discovery of a new participant takes a moment: 3.4 s on a loaded CI run, measured; a
+    # 4096-deep history held everything back for 8 s)
+    assert late and late[0][1] - joined_at[0] < 5.0 and late[-1][0] == n - 1, (late[:3], joined_at)
 
 
 def test_in_real_time_tick_0_is_sent_again_until_answered_and_each_node_answers_it_again(tmp_path):

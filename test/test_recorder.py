@@ -180,7 +180,8 @@ def flight(tmp_path_factory):
 def test_flight_loses_no_message_on_any_topic(flight):
     assert flight.code == 0, flight.log[-3000:]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in flight.meta["topics_with_message_count"]}
-    assert set(counts) == set(TOPICS) | {"/test/reliable", "/test/best_effort"}
+    # every SIL topic but the fault timeline (a run without faults has none)
+    assert set(counts) == (set(TOPICS) - set(sil_topics.OPTIONAL_ROBOT_TOPICS)) | {"/test/reliable", "/test/best_effort"}
     # what the nodes published: one message per tick on every per-tick topic ...
     for topic, (_, _, per_tick) in TOPICS.items():
         if per_tick:
