@@ -9,6 +9,13 @@ from pathlib import Path
 from flapping_sil.config import ConfigError
 
 
+def _scheduler_argument(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--scheduler ADDRESS``: ``what`` on a Dask distributed scheduler instead of here."""
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help=f"{what} on this Dask distributed scheduler (tcp://HOST:PORT) instead of here; "
+                             "the same results (docs/distributed.md)")
+
+
 def _window(text: str) -> tuple[float, float]:
     """``START:END`` [s] for --window."""
     try:
@@ -34,9 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     sim.add_argument("--seed", type=int, default=None, help="override the scenario's base seed")
     sim.add_argument("--bags", type=Path, default=None, metavar="DIR",
                      help="also write each run as a bag on the SIL's topics: DIR/<variant>_r<repeat>/")
-    sim.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                     help="fly the runs in chunks on this Dask distributed scheduler (tcp://HOST:PORT) instead of here; "
-                          "the same results (docs/distributed.md)")
+    _scheduler_argument(sim, "fly the runs in chunks")
 
     smap = sub.add_parser("stability-map", help="closed-loop stability over forward speed x K_D (linearised)")
     smap.add_argument("--params", type=Path, default=None, help="plant parameter YAML (default: Table 2 CL)")
@@ -84,9 +89,7 @@ def main(argv: list[str] | None = None) -> int:
                      help="fly the winner through the ROS 2 node graph too (run 0 of both scenarios, recorded)")
     tun.add_argument("--knots", type=int, default=3, help="with --schedule: speeds whose K_D is searched "
                                                           "(evenly spaced; linear between)")
-    tun.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                     help="fly each generation's candidates on this Dask distributed scheduler (tcp://HOST:PORT) instead of here; "
-                          "the same results (docs/distributed.md)")
+    _scheduler_argument(tun, "fly each generation's candidates")
 
     idn = sub.add_parser("identify", help="the Nimble's model parameters from flight bags (Kajak et al. 2019 §3.5): "
                                           "b_x, b_z by least squares from trimmed flights, then l_z, I_yy (or others) "
@@ -110,18 +113,14 @@ def main(argv: list[str] | None = None) -> int:
     idn.add_argument("--generations", type=int, default=30)
     idn.add_argument("--population", type=int, default=10, help="candidates per generation, per free parameter")
     idn.add_argument("--out", type=Path, default=Path("out/identify"))
-    idn.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                     help="run each generation's candidates on this Dask distributed scheduler (tcp://HOST:PORT) instead of here; "
-                          "the same results (docs/distributed.md)")
+    _scheduler_argument(idn, "run each generation's candidates")
 
     rob = sub.add_parser("robustness", help="the shipped controller under faults and parameter uncertainty: a "
                                             "Monte-Carlo in the batch engine; success rate, worst cases as scenarios")
     rob.add_argument("spec", type=Path, help="robustness spec YAML (config/robustness/nimble_step.yaml)")
     rob.add_argument("--samples", type=int, default=None, help="override the spec's sample count")
     rob.add_argument("--out", type=Path, default=Path("out/robustness"))
-    rob.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                     help="fly the samples in chunks on this Dask distributed scheduler (tcp://HOST:PORT); "
-                          "the same results (docs/distributed.md)")
+    _scheduler_argument(rob, "fly the samples in chunks")
 
     fbc = sub.add_parser("wingbeat-compare", help="a recorded bag of a wingbeat-resolved robot (four-bar, RoboBee) "
                                                   "against its scenario flown in the batch loop: sections, commands, metrics")

@@ -216,7 +216,7 @@ def compile_faults(faults: Sequence[Fault], plant: Plant, dt: float) -> Compiled
     for b in bounds:
         active = [f for f in plant_faults if _tick(f.start_s, dt) <= b < _tick(f.end_s, dt)]
         ticks.append(int(b))
-        rows.append(plant.fault_params(_effects(plant, active)) if plant.fault_params is not None else plant.params)
+        rows.append(plant.fault_params(_effects(plant, active)) if active else plant.params)
     winds = []
     for f in faults:
         if f.kind != "wind":

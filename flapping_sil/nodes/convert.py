@@ -23,10 +23,9 @@ from std_msgs.msg import Header
 from tf2_msgs.msg import TFMessage
 
 from flapping_sil.engine.faults import FaultTransition
-
 from flapping_sil.frames import continuous_pitch, pitch_to_quaternion
-from flapping_sil.msg import FaultEvent
 from flapping_sil.models import plant as out
+from flapping_sil.msg import FaultEvent
 from flapping_sil.sensors import imu as imu_mod
 from flapping_sil.sensors import mocap as mocap_mod
 from flapping_sil.topics import DYNAMIC_TRANSFORM, STATIC_TRANSFORMS, Frames
