@@ -11,6 +11,7 @@ on /tf a robot's frames carry its namespace instead (:func:`frame_id`)."""
 
 import dataclasses
 import math
+import signal
 
 TOPIC_CLOCK = "/clock"
 TOPIC_IMU = "/imu"
@@ -174,6 +175,11 @@ LOCKSTEP_DEPTH = 2 * RECORDER_LAG_TICKS
 
 #: The recorder reports its progress every this many ticks (and at its end).
 RECORDER_PROGRESS_EVERY = 16
+
+#: The exit status of a node whose work succeeded but whose middleware teardown hung
+#: holding Python's interpreter lock: its own alarm ended it (nodes/common.py); the graph
+#: supervisor counts it as the success it was.
+ABANDONED_TEARDOWN_EXIT = -int(signal.SIGALRM)      # as subprocess reports a signal
 
 
 # -- QoS, chosen per topic and mode (docs/architecture.md, "QoS"); nodes/common.py turns

@@ -1019,21 +1019,24 @@ def test_a_default_qos_subscriber_gets_the_lockstep_imu(tmp_path):
     spin(node, None)
     log = io.StringIO()
     try:
-        code = run_graph(short_scenario(tmp_path, duration=4.0), 0, log=log)
+        code = run_graph(short_scenario(tmp_path, duration=6.0), 0, log=log)
     finally:
         for executor, spun, context in spinners:
             executor.shutdown()
             spun.destroy_node()
             rclpy.shutdown(context=context)
     assert code == 0, log.getvalue()[-2000:]
-    n = 4 * 512
-    # a volatile reader may lose a writer's very first sample (it can come before the
-    # writer's first heartbeat: the graph's own readers are transient local for that), and
-    # a depth-10 reader slower than the graph some between; none are held back
-    assert early[0] <= 1 and max(early) == n - 1, (early[:5], max(early))
+    n = 6 * 512
+    # a volatile reader may lose a writer's first samples: the plant waits until its writers
+    # have matched every reader it knows, but the reader's side of the match can lag under
+    # load (seen in CI: its first message was tick 137, 0.27 s in), and the graph's own
+    # readers are transient local for that; a depth-10 reader slower than the graph misses
+    # some between; none are held back (a 4096-deep history held everything for 8 s)
+    assert early[0] < 512 and max(early) == n - 1, (early[:5], max(early))
     assert len(early) >= 0.3 * n, len(early)
-    # (discovery of a new participant takes a moment: 3.4 s on a loaded CI run, measured; a
-    # 4096-deep history held everything back for 8 s)
+    # (discovery of a new participant takes a moment: 3.4 s on a loaded CI run, measured:
+    # Fast DDS announces a participant a few times at start, then every 3 s; the flight
+    # lasts long enough for one missed start)
     assert late and late[0][1] - joined_at[0] < 5.0 and late[-1][0] == n - 1, (late[:3], joined_at)
 
 

@@ -7,6 +7,7 @@ run counted as failed."""
 
 from __future__ import annotations
 
+import io
 import os
 import signal
 import subprocess
@@ -132,6 +133,44 @@ def test_a_finished_node_exits_with_its_code_when_teardown_hangs(code: int) -> N
     assert "middleware teardown still running" in done.stderr
     from flapping_sil.nodes.common import TEARDOWN_LIMIT_S
     assert elapsed < TEARDOWN_LIMIT_S + 10, elapsed     # not the 60 s the teardown would take
+
+
+LOCKED_TEARDOWN = textwrap.dedent("""
+    import ctypes, sys
+    from rclpy.node import Node
+    from flapping_sil.nodes import common
+
+    class Done(Node):
+        def __init__(self):
+            super().__init__("locked_node")
+            self.finished = True
+            self.exit_code = int(sys.argv[1])
+
+        def destroy_node(self):
+            print("tearing down", flush=True)
+            ctypes.PyDLL(None).sleep(60)      # a C call that keeps the interpreter lock
+""")
+
+
+def test_a_teardown_that_holds_the_interpreter_lock_ends_and_says_where() -> None:
+    """The Python timer cannot run while a C call holds the lock: faulthandler's thread
+    prints where it hung and the alarm ends the node; the supervisor reads that exit as
+    the success the node's work was (its failing codes keep the Python timer only)."""
+    from flapping_sil.cli.graph import Proc
+    from flapping_sil.topics import ABANDONED_TEARDOWN_EXIT
+
+    start = time.monotonic()
+    popen = subprocess.Popen([sys.executable, "-c", LOCKED_TEARDOWN + "sys.exit(common.run_node(Done))\n", "0"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out, err = popen.communicate(timeout=40)
+    from flapping_sil.nodes.common import TEARDOWN_LIMIT_S
+    assert time.monotonic() - start < TEARDOWN_LIMIT_S + 10
+    assert "tearing down" in out
+    assert popen.returncode == ABANDONED_TEARDOWN_EXIT, err
+    assert "destroy_node" in err and "Thread" in err, err        # faulthandler's traceback
+    log = io.StringIO()
+    assert Proc("logger", popen, log=log).poll() == 0
+    assert "teardown hung" in log.getvalue()
 
 
 SLOW_CLOSE = textwrap.dedent("""

@@ -27,12 +27,12 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, Sequence, TextIO
 
 if TYPE_CHECKING:                       # cli.simulation imports this module
     from flapping_sil.cli.simulation import Robot
 
-from flapping_sil.topics import MODES
+from flapping_sil.topics import ABANDONED_TEARDOWN_EXIT, MODES
 
 # (name, module run with python -m); the plant comes first: the run ends with it.
 NODES = (("plant", "flapping_sil.nodes.plant_node"), ("mocap", "flapping_sil.nodes.mocap_node"),
@@ -46,6 +46,20 @@ class Proc:
     stopped_by_us: bool = False
     role: str = ""               # plant | clock | logger
     ends_itself: bool = True     # false: runs until stopped (a simulation's logger)
+    log: TextIO | None = None    # where an abandoned teardown is told (once)
+    told: bool = False
+
+    def poll(self) -> int | None:
+        """Its exit status, None while it runs; a node that did its work and then abandoned
+        a hung middleware teardown (topics.ABANDONED_TEARDOWN_EXIT) counts as 0."""
+        code = self.popen.poll()
+        if code != ABANDONED_TEARDOWN_EXIT:
+            return code
+        if self.log is not None and not self.told:
+            self.log.write(f"[graph] {self.name}: its work was done; its middleware teardown hung and its "
+                           "alarm ended it (where it hung: the traceback above)\n")
+            self.told = True
+        return 0
 
 
 #: One or more name tokens (letters, digits, underscores; not starting with a digit).
@@ -206,38 +220,38 @@ def _supervise(commands: Sequence[tuple[str, list[str], str, bool]], log, grace_
     for name, argv, role, ends_itself in commands:
         popen = subprocess.Popen(argv, env=env, text=True,
                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
-        proc = Proc(name, popen, role=role, ends_itself=ends_itself)
+        proc = Proc(name, popen, role=role, ends_itself=ends_itself, log=log)
         threading.Thread(target=_pump, args=(proc, popen.stdout, log, seen_errors, lock), daemon=True).start()
         procs.append(proc)
     plants = [p for p in procs if p.role == "plant"]
     failure: Proc | None = None
     try:
-        while any(p.popen.poll() is None for p in plants):
-            failed = [p for p in procs if p.popen.poll() not in (None, 0)
+        while any(p.poll() is None for p in plants):
+            failed = [p for p in procs if p.poll() not in (None, 0)
                       and not (keep_flying_unrecorded and p.role == "logger")]
             if failed:
                 failure = failed[0]
                 what = ("the flight is no longer recorded" if failure.role == "logger"
                         else "the flight cannot go on")
-                log.write(f"[graph] {failure.name} exited with {failure.popen.returncode}: {what}; "
+                log.write(f"[graph] {failure.name} exited with {failure.poll()}: {what}; "
                           "stopping the graph\n")
                 break
             time.sleep(0.02)
-        failed_plant = next((p for p in plants if p.popen.returncode not in (0, None)), None)
+        failed_plant = next((p for p in plants if p.poll() not in (0, None)), None)
         if failure is None and failed_plant is None:
             # a complete run: the others know its last tick and end by themselves (a
             # simulation's logger records until it is stopped, below)
             deadline = time.monotonic() + grace_s
-            while time.monotonic() < deadline and any(p.popen.poll() is None for p in procs if p.ends_itself):
+            while time.monotonic() < deadline and any(p.poll() is None for p in procs if p.ends_itself):
                 time.sleep(0.05)
         elif failure is None:
-            log.write(f"[graph] {failed_plant.name} exited with {failed_plant.popen.returncode}: stopping the graph\n")
+            log.write(f"[graph] {failed_plant.name} exited with {failed_plant.poll()}: stopping the graph\n")
     except KeyboardInterrupt:
         log.write("[graph] interrupted: stopping the graph\n")
     finally:
         # after a complete run, stragglers get time; after a failure, the flight stops now
-        _stop(procs, log, fast=failure is not None or any(p.popen.returncode not in (0, None) for p in plants))
-    codes = {p.name: p.popen.returncode for p in procs}
+        _stop(procs, log, fast=failure is not None or any(p.poll() not in (0, None) for p in plants))
+    codes = {p.name: p.poll() for p in procs}
     bad = {n: c for n, c in codes.items() if c != 0 and not (c in _STOPPED_CODES and
                                                              next(p for p in procs if p.name == n).stopped_by_us)}
     for name, code in codes.items():
@@ -247,9 +261,9 @@ def _supervise(commands: Sequence[tuple[str, list[str], str, bool]], log, grace_
     # configuration error), else 1 (a node killed by a signal)
     failed_plants = [p for p in plants if bad.get(p.name, 0) > 0]
     if failed_plants:
-        return (failure if failure in failed_plants else failed_plants[0]).popen.returncode
-    if failure is not None and failure.popen.returncode > 0:
-        return failure.popen.returncode
+        return (failure if failure in failed_plants else failed_plants[0]).poll()
+    if failure is not None and failure.poll() > 0:
+        return failure.poll()
     return 1 if bad else 0
 
 
@@ -265,7 +279,7 @@ COMPLETE_STOP_WAIT_S = 5.0
 
 def _stop(procs: list[Proc], log, fast: bool) -> None:
     for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGKILL):
-        alive = [p for p in procs if p.popen.poll() is None]
+        alive = [p for p in procs if p.poll() is None]
         if not alive:
             return
         for p in alive:
@@ -276,7 +290,7 @@ def _stop(procs: list[Proc], log, fast: bool) -> None:
             except ProcessLookupError:
                 pass
         start = time.monotonic()
-        while any(p.popen.poll() is None and time.monotonic() - start < _stop_wait(p, sig, fast) for p in alive):
+        while any(p.poll() is None and time.monotonic() - start < _stop_wait(p, sig, fast) for p in alive):
             time.sleep(0.02)
 
 

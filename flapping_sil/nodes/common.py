@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import faulthandler
 import math
 import os
 import signal
@@ -356,7 +357,10 @@ def run_node(factory: Callable[[], Node]) -> int:
         if close_outputs is not None:          # a bag is finished however long it takes
             close_outputs()
             code = code or getattr(node, "exit_code", 0)
-        _exit_if_teardown_hangs(name, 1 if sys.exc_info()[0] is not None else code)
+        arm_teardown_watchdog(name, 1 if sys.exc_info()[0] is not None else code)
+        report_outputs = getattr(node, "report_outputs", None)
+        if report_outputs is not None:         # its /rosout line, inside the time limit
+            report_outputs()
         if executor is not None:
             executor.shutdown()   # now, not in __del__ after the context is gone (a traceback)
         if node is not None:
@@ -364,6 +368,7 @@ def run_node(factory: Callable[[], Node]) -> int:
         if rclpy.ok():
             rclpy.try_shutdown()
         _ignore_further_interrupts()       # rclpy's shutdown may have put Python's handler back
+        _disarm_teardown_watchdog()
     return code
 
 
@@ -371,11 +376,19 @@ def run_node(factory: Callable[[], Node]) -> int:
 TEARDOWN_LIMIT_S = 3.0
 
 
-def _exit_if_teardown_hangs(name: str, code: int) -> None:
+_watchdog: threading.Timer | None = None
+
+
+def arm_teardown_watchdog(name: str, code: int) -> None:
     """Exit with ``code`` if the teardown that follows does not end within TEARDOWN_LIMIT_S.
     Its work is done and its messages flushed: a middleware that hangs while destroying
     the node (seen in CI: a finished node outlived SIGINT and SIGTERM, was killed, and a
-    complete run counted as failed) must not turn that into a failure."""
+    complete run counted as failed) must not turn that into a failure. A hang inside a
+    call that holds the interpreter lock stops the Python timer too (seen once in CI: a
+    logger whose bag was finished outlived every signal); for a node whose work succeeded,
+    faulthandler's thread (C, lock-free) then prints where it hung and the kernel's alarm
+    ends the process (topics.ABANDONED_TEARDOWN_EXIT). Arming again restarts the clock."""
+    global _watchdog
 
     def abandon() -> None:
         print(f"[{name}] middleware teardown still running after {TEARDOWN_LIMIT_S:g} s: exiting without it",
@@ -383,9 +396,24 @@ def _exit_if_teardown_hangs(name: str, code: int) -> None:
         sys.stdout.flush()
         os._exit(code)
 
-    timer = threading.Timer(TEARDOWN_LIMIT_S, abandon)
-    timer.daemon = True
-    timer.start()
+    _disarm_teardown_watchdog()
+    _watchdog = threading.Timer(TEARDOWN_LIMIT_S, abandon)
+    _watchdog.daemon = True
+    _watchdog.start()
+    if code == 0 and threading.current_thread() is threading.main_thread():
+        faulthandler.dump_traceback_later(TEARDOWN_LIMIT_S + 1.0, file=sys.stderr)
+        signal.signal(signal.SIGALRM, signal.SIG_DFL)
+        signal.alarm(math.ceil(TEARDOWN_LIMIT_S + 1.5))
+
+
+def _disarm_teardown_watchdog() -> None:
+    global _watchdog
+    if _watchdog is not None:
+        _watchdog.cancel()
+        _watchdog = None
+    if threading.current_thread() is threading.main_thread():
+        signal.alarm(0)
+        faulthandler.cancel_dump_traceback_later()
 
 
 def _ignore_further_interrupts() -> None:

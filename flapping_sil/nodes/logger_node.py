@@ -254,6 +254,7 @@ class LoggerNode(Node):
         self._seen_at_check = -1
         self.pub_diag = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS, common.DIAGNOSTICS_QOS)
         self.writer: BagWriter | None = None
+        self._report: tuple[str, str] | None = None       # (level, text) of the closed bag, until logged
         try:
             self.writer = BagWriter(self.bag, compression=self.get_parameter("compression").value,
                                     chunk_size=self.get_parameter("chunk_size").value,
@@ -503,13 +504,22 @@ class LoggerNode(Node):
         return ", ".join(f"{t} {n}" for t, n in self.in_bag.items()) or "no messages"
 
     def close_outputs(self) -> None:
-        """Finish the bag; run_node calls this before the (time-limited) middleware teardown."""
+        """Finish the bag; run_node calls this before the (time-limited) middleware teardown,
+        then report_outputs once that time limit is armed (the report goes out over /rosout)."""
         if self.writer is not None:
             with _signals_held():
                 self._close()
 
+    def report_outputs(self) -> None:
+        """Log what close_outputs left in the bag, once."""
+        if self._report is not None:
+            level, text = self._report
+            self._report = None
+            self._final_log(level, text)
+
     def destroy_node(self) -> None:
         self.close_outputs()
+        self.report_outputs()
         super().destroy_node()
 
     def _close(self) -> None:
@@ -523,10 +533,10 @@ class LoggerNode(Node):
             failure = exc
         self.in_bag = self.writer.counts
         if failure is None:
-            self._final_log("INFO", f"bag {self.bag}: {self.summary()}")
+            self._report = ("INFO", f"bag {self.bag}: {self.summary()}")
         else:
             lost = self.writer.unwritten
-            self._final_log("ERROR", f"bag {self.bag} left unfinished ({_reason(failure)}): "
+            self._report = ("ERROR", f"bag {self.bag} left unfinished ({_reason(failure)}): "
                                      f"run 'flapping-sil recover {self.bag}'; in the file: {self.summary()}"
                                      + (f"; {lost} received messages lost with the failed write" if lost else ""))
             self.exit_code = WRITE_FAILED
