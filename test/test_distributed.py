@@ -129,3 +129,21 @@ def test_the_command_line_sweeps_on_a_scheduler(cluster, tmp_path, capsys):
     assert main(["simulate", scenario, "--out", str(tmp_path / "x"), "--scheduler", "tcp://127.0.0.1:9"]) == 2
     assert "cannot reach the Dask scheduler" in capsys.readouterr().err
     assert not (tmp_path / "x" / "results.npz").exists()
+
+
+def test_a_wingbeat_robots_tuning_through_the_cluster_is_the_local_one(cluster):
+    """The four-bar robot's weight search: each generation's candidates designed and flown
+    on the workers (each loads the plant from the requirements once) give the local search."""
+    from flapping_sil.analysis import wingbeat_tuning as wt
+    from flapping_sil.engine.wingbeat_run import load_tunable_plant
+
+    _, client = cluster
+    path = ROOT / "config" / "tuning" / "fourbar_lqr.yaml"
+    req = wt.load_requirements(path)
+    plant = load_tunable_plant(req.scenario)
+    here = wt.tune_wingbeat(plant, req, seed=3, generations=1, population=2)
+    there = wt.tune_wingbeat(plant, req, seed=3, generations=1, population=2,
+                             mapper=DaskMapper(client=client, progress=False), remote=(str(path),))
+    assert there.evaluations == here.evaluations
+    assert np.array_equal(there.best.log_scales, here.best.log_scales) and there.best.cost == here.best.cost
+    assert there.best.cases == here.best.cases

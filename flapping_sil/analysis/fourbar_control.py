@@ -32,7 +32,8 @@ from flapping_sil.autopilot.fourbar_regulator import COORDINATES, FourBarGains, 
 from flapping_sil.config import param
 from flapping_sil.models import fourbar as fb
 
-__all__ = ["Design", "DesignError", "RegulatorWeights", "design_regulator", "linearised_map", "lqr"]
+__all__ = ["Design", "DesignError", "GROUPS", "RegulatorWeights", "design_at", "design_regulator", "linearised_map",
+           "lqr"]
 
 FloatArray = NDArray[np.float64]
 GROUPS = ("position", "attitude", "velocity", "rate")
@@ -126,8 +127,19 @@ def design_regulator(model: fb.FourBarModel, orbit: HoverOrbit,
             z = start
     else:
         z = start
-    q, r = _weights(weights, period, z)
-    k = lqr(a, b, q, r)
+    return design_at(orbit, weights, a, b, z, bryson)
+
+
+def design_at(orbit: HoverOrbit, weights: RegulatorWeights, a: FloatArray, b: FloatArray, log_scales: FloatArray,
+              bryson_radius: float = float("nan")) -> Design:
+    """The LQR design on the linearised map (A, B) for the state groups' weights scaled by
+    10^``log_scales`` (GROUPS order); DesignError if it does not stabilise the map."""
+    z = np.asarray(log_scales, dtype=float)
+    q, r = _weights(weights, orbit.period, z)
+    try:
+        k = lqr(a, b, q, r)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise DesignError(f"no LQR solution for these weights ({exc})") from None
     closed = np.linalg.eigvals(a - b @ k)
     if np.max(np.abs(closed)) >= 1.0:
         raise DesignError(f"the regulator leaves |λ| = {np.max(np.abs(closed)):.4f} on the wingbeat map")
@@ -136,4 +148,4 @@ def design_regulator(model: fb.FourBarModel, orbit: HoverOrbit,
     gains = FourBarGains(u_star=u_star.copy(), x_star=section_coordinates(orbit.state, attitude),
                          attitude_star=attitude, gain=k, u_min=weights.input_low * u_star,
                          u_max=weights.input_high * u_star, min_segment=float(weights.input_low * np.min(u_star)))
-    return Design(gains, a, b, np.linalg.eigvals(a), closed, bryson, z)
+    return Design(gains, a, b, np.linalg.eigvals(a), closed, bryson_radius, z)

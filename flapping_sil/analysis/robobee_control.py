@@ -29,7 +29,7 @@ from flapping_sil.autopilot.robobee_regulator import (
 )
 from flapping_sil.models import robobee as rb
 
-__all__ = ["DesignError", "Design", "RegulatorWeights", "design_regulator", "input_jacobian"]
+__all__ = ["DesignError", "Design", "RegulatorWeights", "design_regulator", "input_jacobian", "linearise"]
 
 FloatArray = NDArray[np.float64]
 _PITCH = ("pitch_right", "pitch_left", "pitch_rate_right", "pitch_rate_left")
@@ -82,14 +82,22 @@ def _input_bounds(model: rb.RoboBeeModel, u_star: FloatArray) -> tuple[FloatArra
             np.array([full_stroke, bias, bias, 0.5 * full_stroke]))
 
 
+def linearise(model: rb.RoboBeeModel, set_point: SetPoint) -> tuple[FloatArray, FloatArray]:
+    """(A, B) of the wingbeat map at ``set_point``, tangent coordinates (step 1)."""
+    plant = rb.RoboBeePlant(model)
+    a = linearise_map(plant, set_point.state, set_point.cmd, model.period, set_point.steps_per_period)
+    return a, input_jacobian(plant, set_point, model.period)
+
+
 def design_regulator(model: rb.RoboBeeModel, set_point: SetPoint,
-                     weights: RegulatorWeights = RegulatorWeights()) -> Design:
-    """The regulator's gains at ``set_point`` (module docstring)."""
+                     weights: RegulatorWeights = RegulatorWeights(),
+                     linearisation: tuple[FloatArray, FloatArray] | None = None) -> Design:
+    """The regulator's gains at ``set_point`` (module docstring); ``linearisation``: the
+    (A, B) of :func:`linearise` at this set point, when already known (a weight search)."""
     plant = rb.RoboBeePlant(model)
     period = model.period
     names = TangentSpace(plant.state_names).names
-    a = linearise_map(plant, set_point.state, set_point.cmd, period, set_point.steps_per_period)
-    b = input_jacobian(plant, set_point, period)
+    a, b = linearisation if linearisation is not None else linearise(model, set_point)
     kept = [names.index(n) for n in BODY_COORDINATES + STROKE_COORDINATES]
     gone = [names.index(n) for n in _PITCH]
     a_kk = a[np.ix_(kept, kept)]
@@ -107,7 +115,10 @@ def design_regulator(model: rb.RoboBeeModel, set_point: SetPoint,
     r_scale = np.array([w.amplitude_input * u_a, w.pitch_input * ww * ww, w.roll_input * u_a])
     q = np.diag(1.0 / q_scale ** 2)
     r = np.diag(1.0 / r_scale ** 2)
-    p_are = scipy.linalg.solve_discrete_are(a_r, b_r, q, r)
+    try:
+        p_are = scipy.linalg.solve_discrete_are(a_r, b_r, q, r)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise DesignError(f"no LQR solution for these weights ({exc})") from None
     k3 = np.linalg.solve(r + b_r.T @ p_are @ b_r, b_r.T @ p_are @ a_r)
     gain = np.zeros((4, len(kept)))
     gain[list(_REGULATED_INPUTS)] = k3

@@ -75,10 +75,13 @@ def main(argv: list[str] | None = None) -> int:
     fbh.add_argument("--figure", default="nose_down=10", metavar="KIND=SIZE",
                      help="the recovery drawn like Figs. 8-9 (default nose_down=10)")
 
-    tun = sub.add_parser("tune", help="the Nimble's pitch PD gains against requirements you write (stability "
-                                      "over a speed range, the step, the 70° flight): a search in the batch engine, "
-                                      "the winner verified and written as the autopilot's params file")
-    tun.add_argument("requirements", type=Path, help="requirements YAML (config/tuning/nimble_pd.yaml)")
+    tun = sub.add_parser("tune", help="controller gains against requirements you write: the Nimble's pitch PD "
+                                      "(stability over a speed range, the step, the 70° flight) or, for a file "
+                                      "naming robot: fourbar / robobee, that robot's LQR weights (spectral radius, "
+                                      "recovery from perturbations); a search in the batch engine, the winner "
+                                      "verified and written as the controller's params or gains file")
+    tun.add_argument("requirements", type=Path, help="requirements YAML (config/tuning/nimble_pd.yaml, "
+                                                     "fourbar_lqr.yaml, robobee_lqr.yaml)")
     tun.add_argument("--out", type=Path, default=Path("out/tune"))
     tun.add_argument("--seed", type=int, default=0, help="the search's seed (the same seed, the same gains)")
     tun.add_argument("--generations", type=int, default=12)
@@ -86,7 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     tun.add_argument("--schedule", action="store_true",
                      help="tune the scheduled_pd controller's K_D schedule (one K_D per schedule speed) instead")
     tun.add_argument("--verify-in-graph", action="store_true",
-                     help="fly the winner through the ROS 2 node graph too (run 0 of both scenarios, recorded)")
+                     help="fly the winner through the ROS 2 node graph too (the Nimble: run 0 of both scenarios; "
+                          "a wingbeat robot: its scenario; recorded)")
     tun.add_argument("--knots", type=int, default=3, help="with --schedule: speeds whose K_D is searched "
                                                           "(evenly spaced; linear between)")
     _scheduler_argument(tun, "fly each generation's candidates")

@@ -54,6 +54,17 @@ def _graph_check(req: Requirements, params_file: Path, controller: str | None, o
 def run_tune(requirements: Path, out: Path, seed: int, generations: int, population: int,
              scheduler: str | None = None, schedule: bool = False, knots: int = 3,
              verify_in_graph: bool = False) -> int:
+    from flapping_sil.config import ConfigError, load_yaml
+    from flapping_sil.engine.wingbeat_run import ROBOTS
+
+    robot = load_yaml(requirements).get("robot", "nimble")
+    if robot in ROBOTS:
+        if schedule:
+            raise ConfigError(str(requirements), "robot",
+                              f"--schedule tunes the Nimble's scheduled_pd, not the {robot}")
+        return _run_wingbeat_tune(requirements, out, seed, generations, population, scheduler, verify_in_graph)
+    if robot != "nimble":
+        raise ConfigError(str(requirements), "robot", f"no such robot {robot!r} (nimble, {', '.join(sorted(ROBOTS))})")
     req = load_requirements(requirements)
     with open_mapper(scheduler, "candidates' flights") as mapper:
         result = tune(req, seed=seed, generations=generations, population=population, mapper=mapper,
@@ -98,6 +109,96 @@ def run_tune(requirements: Path, out: Path, seed: int, generations: int, populat
     print(report, end="")
     print(f"wrote {out / 'report.md'}, {params_file}")
     return 0 if best.meets else 1
+
+
+def _scales_text(z: np.ndarray) -> str:
+    return "[" + ", ".join(f"{v:+.2f}" for v in z) + "]"
+
+
+def _run_wingbeat_tune(requirements: Path, out: Path, seed: int, generations: int, population: int,
+                       scheduler: str | None, verify_in_graph: bool) -> int:
+    """A wingbeat robot's regulator weights (analysis/wingbeat_tuning.py): the scenario's design,
+    Eq. (5) alone and the tuned one side by side, the winner written as the controller's gains file."""
+    from flapping_sil.analysis import wingbeat_tuning as wt
+    from flapping_sil.engine.wingbeat_run import load_tunable_plant
+
+    req = wt.load_requirements(requirements)
+    plant = load_tunable_plant(req.scenario)
+    if plant.robot != req.robot:
+        raise ValueError(f"{requirements} names robot {req.robot}, its scenario {req.scenario} is the {plant.robot}'s")
+    with open_mapper(scheduler, "candidates' designs and flights") as mapper:
+        result = wt.tune_wingbeat(plant, req, seed=seed, generations=generations, population=population,
+                                  mapper=mapper, remote=(str(Path(requirements).resolve()),))
+    designs = (("scenario's", result.shipped), ("Eq. 5 alone (the box's least spectral radius)", result.linear),
+               ("tuned", result.best))
+    rows = [f"| {name} | {_scales_text(e.log_scales)} | {e.spectral_radius:.4f} | "
+            + ("yes" if e.meets else "no: " + "; ".join(e.violations)) + " |" for name, e in designs]
+    cases = []
+    for i, c in enumerate(req.cases):
+        cells = []
+        for _, e in designs:
+            m = e.cases[i] if e.cases else None
+            if m is None:
+                cells.append("no design")
+            elif m.fell:
+                cells.append("falls")
+            else:
+                settled = "not settled" if m.settled_wingbeat is None else str(m.settled_wingbeat)
+                cells.append(f"{settled} / {m.final_attitude_deg:.3f}° / {1e3 * m.final_position_m:.1f} mm / "
+                             f"{m.saturated_wingbeats}")
+        cases.append(f"| {c.kind} {c.size:g} | " + " | ".join(cells) + " |")
+    r = req.recovery
+    best = result.best
+    out.mkdir(parents=True, exist_ok=True)
+    gains_file = out / f"{req.robot}_gains.npz"
+    gains, _ = plant.design(best.log_scales)
+    gains.save(gains_file)
+    command = (f"flapping-sil run {req.scenario} --param controller:gains_file:={gains_file.resolve()}")
+    head = (f"The {req.robot}'s once-per-wingbeat LQR on {plant.scenario}: the weights of its state groups "
+            f"({', '.join(wt.GROUPS)}) as log10 scales of Bryson's, searched within ±{req.search.decades:g} decades: "
+            f"{result.evaluations} candidates in {result.generations} generations (differential evolution, seed "
+            f"{seed}); each designed on the linearised wingbeat map and flown from every case in the batch loop "
+            f"({r.wingbeats} wingbeats).")
+    legend = (f"From each case: settled after (wingbeats; required by {r.settle_wingbeats}) / final attitude error "
+              f"(≤ {r.final_attitude_deg:g}°) / final position error (≤ {1e3 * r.final_position_m:g} mm) / "
+              "wingbeats "
+              f"with a command at its bound (≤ {r.max_saturated_wingbeats}):")
+    finding = ("The tuned design meets every requirement" if best.meets
+               else "No candidate met every requirement; the best is shown")
+    report = "\n".join([
+        f"# flapping-sil tune: {requirements}", "", head, "",
+        "| design | log10 scales | max \\|λ\\| | meets |", "|---|---|---|---|", *rows, "",
+        legend, "", "| case | " + " | ".join(name for name, _ in designs) + " |", "|---|---|---|---|", *cases, "",
+        f"{finding}. In the node graph, with the tuned gains:", "", f"    {command}", ""])
+    if verify_in_graph:
+        report += _wingbeat_graph_check(req, plant, gains, gains_file, out)
+    (out / "report.md").write_text(report, encoding="utf-8")
+    print(report, end="")
+    print(f"wrote {out / 'report.md'}, {gains_file}")
+    return 0 if best.meets else 1
+
+
+def _wingbeat_graph_check(req, plant, gains, gains_file: Path, out: Path) -> str:
+    """The scenario through the wingbeat node graph with the tuned gains file, recorded,
+    against the batch loop flying the same gains from the same start."""
+    from flapping_sil.bags.wingbeat import compare_flights, read_flight
+    from flapping_sil.cli.graph import run_wingbeat_graph
+    from flapping_sil.engine.wingbeat_run import WingbeatFlight, load_wingbeat_run
+
+    run = load_wingbeat_run(req.scenario)
+    bag = out / f"graph_{plant.scenario}"
+    log = io.StringIO()
+    code = run_wingbeat_graph(req.scenario, node_params={"controller": [f"gains_file:={gains_file.resolve()}"]},
+                              bag=bag, log=log)
+    if code != 0:
+        raise RuntimeError(f"the node graph did not fly {req.scenario} (exit {code}): {log.getvalue()[-2000:]}")
+    recorded = read_flight(bag, run.input_names)
+    sections, commands = plant.fly(gains, plant.start[None, :], plant.wingbeats)
+    diff = compare_flights(recorded, WingbeatFlight(sections[0], commands[0]), 0, run.body_index)
+    return (f"\nThe tuned gains through the node graph ({plant.scenario}: separate processes, DDS, recorded in {bag}): "
+            f"{diff.wingbeats} wingbeats, largest body-state difference from the batch loop "
+            f"{diff.max_state_difference:.3g}, largest command difference {diff.max_input_difference:.3g}"
+            + (" (identical, bit for bit)" if diff.identical else "") + ".\n")
 
 
 __all__ = ["run_tune"]

@@ -27,8 +27,8 @@ from flapping_sil.paths import resolve
 from flapping_sil.sensors.mocap import MocapParams, load_mocap_params
 
 __all__ = ["BODY_STATES", "Controller", "MocapSpec", "PlantSide", "ROBOTS", "ScenarioFile", "WingbeatFlight",
-           "WingbeatRun", "WingbeatSamples", "fly_parts", "load_wingbeat_run", "mocap_pose", "read_mocap",
-           "read_scenario", "scenario_robot"]
+           "WingbeatRun", "WingbeatSamples", "fly_parts", "load_tunable_plant", "load_wingbeat_run", "mocap_pose",
+           "read_mocap", "read_scenario", "scenario_robot"]
 
 FloatArray = NDArray[np.float64]
 
@@ -173,13 +173,23 @@ def read_scenario(path: str | Path, robot: str, top_keys: set[str], default_wing
     return ScenarioFile(source, Path(path).resolve().parent, str(data.get("name", Path(path).stem)), wingbeats, data)
 
 
-def load_wingbeat_run(path: str | Path) -> WingbeatRun:
-    """The run a wingbeat robot's scenario file describes (ConfigError if it is none)."""
+def _robot_module(path: str | Path):
     robot = scenario_robot(path)
     if robot not in ROBOTS:
         raise ConfigError(str(path), "robot", f"{robot!r} is not a wingbeat-resolved robot "
                                               f"({', '.join(sorted(ROBOTS))})")
-    return importlib.import_module(ROBOTS[robot]).wingbeat_run(path)
+    return importlib.import_module(ROBOTS[robot])
+
+
+def load_wingbeat_run(path: str | Path) -> WingbeatRun:
+    """The run a wingbeat robot's scenario file describes (ConfigError if it is none)."""
+    return _robot_module(path).wingbeat_run(path)
+
+
+def load_tunable_plant(path: str | Path):
+    """The regulator of a wingbeat robot's scenario as ``flapping-sil tune`` searches it
+    (its module's ``tunable_plant``: analysis/wingbeat_tuning.TunablePlant)."""
+    return _robot_module(path).tunable_plant(path)
 
 
 def fly_parts(run: WingbeatRun) -> WingbeatFlight:

@@ -27,7 +27,7 @@ from flapping_sil.paths import resolve
 from flapping_sil.sensors.imu import ImuParams, load_imu_params
 from flapping_sil.sensors.mocap import MocapParams
 
-__all__ = ["FourBarRun", "ROBOT", "load_fourbar_run", "wingbeat_run"]
+__all__ = ["FourBarRun", "ROBOT", "load_fourbar_run", "tunable_plant", "wingbeat_run"]
 
 ROBOT = "fourbar"
 TOP_KEYS = {"name", "description", "robot", "plant", "controller", "perturbation", "wingbeats", "imu", "mocap"}
@@ -53,6 +53,7 @@ class FourBarRun:
     name: str
     model: fb.FourBarModel
     orbit: HoverOrbit
+    weights: RegulatorWeights
     design: Design
     start: np.ndarray
     wingbeats: int
@@ -80,8 +81,8 @@ def load_fourbar_run(path: str | Path) -> FourBarRun:
         raise ConfigError(f.source, "plant.params", str(exc)) from None
     design = design_regulator(model, orbit, weights)
     mocap, mocap_seed = read_mocap(f, DEFAULT_MOCAP)
-    return FourBarRun(f.name, model, orbit, design, perturbation.apply(orbit.state, fb.S_X), f.wingbeats, perturbation,
-                      imu, imu_spec.samples_per_piece, imu_spec.seed, mocap, mocap_seed)
+    return FourBarRun(f.name, model, orbit, weights, design, perturbation.apply(orbit.state, fb.S_X), f.wingbeats,
+                      perturbation, imu, imu_spec.samples_per_piece, imu_spec.seed, mocap, mocap_seed)
 
 
 def wingbeat_run(path: str | Path) -> WingbeatRun:
@@ -124,3 +125,54 @@ def wingbeat_run(path: str | Path) -> WingbeatRun:
                                                 run.imu_samples_per_piece, run.imu_seed),
                        controller, lambda k: np.zeros(3), fb.check_control, batch, describe,
                        PIECES_PER_WINGBEAT * run.imu_samples_per_piece, run.mocap, run.mocap_seed)
+
+
+class _Tunable:
+    """The four-bar regulator as ``flapping-sil tune`` searches it (analysis/wingbeat_tuning.py):
+    the scenario's linearised map, an LQR per candidate's group scales (design_at), the
+    batch loop, §6's measures (the durations' deviation, in seconds of the period)."""
+
+    robot = ROBOT
+    body_index = fb.S_X
+
+    def __init__(self, run: FourBarRun) -> None:
+        self.run = run
+        self.scenario = run.name
+        self.nominal = run.orbit.state.copy()
+        self.start = run.start.copy()
+        self.wingbeats = run.wingbeats
+        self.shipped_scales = np.asarray(run.design.log_scales, dtype=float).copy()
+
+    def design(self, log_scales: np.ndarray):
+        from flapping_sil.analysis.fourbar_control import DesignError, design_at
+        from flapping_sil.analysis.wingbeat_tuning import DesignFailed
+
+        d = self.run.design
+        try:
+            design = design_at(self.run.orbit, self.run.weights, d.a, d.b, log_scales)
+        except DesignError as exc:
+            raise DesignFailed(str(exc)) from None
+        return design.gains, design.spectral_radius
+
+    def fly(self, gains, starts: np.ndarray, wingbeats: int) -> tuple[np.ndarray, np.ndarray]:
+        from flapping_sil.engine.fourbar_loop import fly_regulated_batch
+
+        return fly_regulated_batch(self.run.model, gains, starts, wingbeats, self.run.orbit.steps_per_piece)
+
+    def errors(self, gains, sections: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w0, v0 = self.nominal[fb.S_QW], self.nominal[fb.S_QX:fb.S_QZ + 1]
+        w, v = sections[..., fb.S_QW], sections[..., fb.S_QX:fb.S_QZ + 1]
+        # the angle of q0⁻¹ ⊗ q = (w0 w + v0·v, w0 v − w v0 − v0 × v), as recovery() measures it
+        scalar = w0 * w + v @ v0
+        vector = w0 * v - w[..., None] * v0 - np.cross(v0, v)
+        attitude = 2.0 * np.arctan2(np.linalg.norm(vector, axis=-1), np.abs(scalar))
+        position = np.linalg.norm(sections[..., fb.S_X:fb.S_Z + 1] - self.nominal[fb.S_X:fb.S_Z + 1], axis=-1)
+        return attitude, position
+
+    def command_deviation(self, gains, commands: np.ndarray) -> np.ndarray:
+        return np.max(np.abs(commands - gains.u_star), axis=-1) / self.run.orbit.period
+
+
+def tunable_plant(path: str | Path) -> _Tunable:
+    """The scenario's regulator as ``flapping-sil tune`` searches it."""
+    return _Tunable(load_fourbar_run(path))

@@ -29,7 +29,7 @@ from flapping_sil.models import robobee as rb
 from flapping_sil.paths import resolve
 from flapping_sil.sensors.imu import load_imu_params
 
-__all__ = ["ROBOT", "TrimMap", "check_command", "wingbeat_run"]
+__all__ = ["ROBOT", "TrimMap", "check_command", "tunable_plant", "wingbeat_run"]
 
 ROBOT = "robobee"
 TOP_KEYS = {"name", "description", "robot", "plant", "set_point", "set_points", "controller", "perturbation",
@@ -135,14 +135,29 @@ def _schedule(f, source: str) -> list[SetPointSpec]:
     return specs
 
 
-def wingbeat_run(path: str | Path) -> WingbeatRun:
-    """The RoboBee scenario as the node graph, bags and CLI fly it (module docstring)."""
+@dataclass(frozen=True)
+class _Scenario:
+    """What a RoboBee scenario file holds, its first set point solved."""
+
+    source: str
+    name: str
+    wingbeats: int
+    model: rb.RoboBeeModel
+    schedule: list[SetPointSpec]
+    weights: object                    # analysis.robobee_control.RegulatorWeights
+    set_point: object                  # analysis.robobee_trim.SetPoint: the first
+    start: np.ndarray
+    imu_spec: ImuSpec
+    imu: object
+    mocap: object
+    mocap_seed: int
+
+
+def _read(path: str | Path) -> _Scenario:
     from flapping_sil.analysis.robobee_control import RegulatorWeights
     from flapping_sil.analysis.robobee_trim import TrimError, lateral_set_point, longitudinal_set_point
-    from flapping_sil.autopilot.robobee_regulator import RegulatorGains, ScheduledRegulator, WingbeatRegulator
 
     f = read_scenario(path, ROBOT, TOP_KEYS, 60)
-    name, wingbeats = f.name, f.wingbeats
     plant = f.section("plant", {"params"})
     model = rb.load_model(resolve(plant.get("params", "robobee/robobee.yaml"), f.folder))
     schedule = _schedule(f, f.source)
@@ -157,7 +172,19 @@ def wingbeat_run(path: str | Path) -> WingbeatRun:
         set_point = solve(model, first.speed, first.climb_deg)
     except TrimError as exc:
         raise ConfigError(f.source, "set_points[0]" if "set_points" in f.data else "set_point", str(exc)) from None
-    start = perturbation.apply(set_point.state, rb.S_X)
+    return _Scenario(f.source, f.name, f.wingbeats, model, schedule, weights, set_point,
+                     perturbation.apply(set_point.state, rb.S_X), imu_spec, imu, mocap, mocap_seed)
+
+
+def wingbeat_run(path: str | Path) -> WingbeatRun:
+    """The RoboBee scenario as the node graph, bags and CLI fly it (module docstring)."""
+    from flapping_sil.analysis.robobee_trim import TrimError
+    from flapping_sil.autopilot.robobee_regulator import RegulatorGains, ScheduledRegulator, WingbeatRegulator
+
+    sc = _read(path)
+    name, wingbeats, model, schedule, weights, set_point, start = (sc.name, sc.wingbeats, sc.model, sc.schedule,
+                                                                   sc.weights, sc.set_point, sc.start)
+    imu, imu_spec, mocap, mocap_seed = sc.imu, sc.imu_spec, sc.mocap, sc.mocap_seed
     steps = set_point.steps_per_period
     starts = [s.from_wingbeat for s in schedule]
     velocities = [s.velocity for s in schedule]
@@ -174,7 +201,7 @@ def wingbeat_run(path: str | Path) -> WingbeatRun:
             try:
                 trims.add(spec)
             except TrimError as exc:
-                raise ConfigError(f.source, f"set_points[{i}]", str(exc)) from None
+                raise ConfigError(sc.source, f"set_points[{i}]", str(exc)) from None
         return trims
 
     class Controller:
@@ -232,3 +259,71 @@ def wingbeat_run(path: str | Path) -> WingbeatRun:
     return WingbeatRun(ROBOT, name, wingbeats, rb.INPUT_NAMES, rb.S_X, rb.N_STATE, set_point.cmd.copy(),
                        lambda: RoboBeePlantSide(model, start, steps, imu, imu_spec.seed), Controller, set_point_at,
                        check_command, batch, describe, TICKS_PER_WINGBEAT, mocap, mocap_seed)
+
+
+class _Tunable:
+    """The RoboBee's regulator at a scenario's set point as ``flapping-sil tune`` searches
+    it (analysis/wingbeat_tuning.py): the wingbeat map linearised once, a design per
+    candidate's group scales (Bryson's deviations divided by 10^(z/2), so Q scales by
+    10^z), the batch loop, errors from the moving reference point, the command's
+    deviation as a share of each regulated input's range."""
+
+    robot = ROBOT
+    body_index = rb.S_X
+
+    def __init__(self, sc: _Scenario) -> None:
+        from flapping_sil.analysis.robobee_control import linearise
+
+        if len(sc.schedule) != 1:
+            raise ConfigError(sc.source, "set_points", "tune designs one set point's regulator: give one set_point")
+        self.sc = sc
+        self.scenario = sc.name
+        self.nominal = sc.set_point.state.copy()
+        self.start = sc.start.copy()
+        self.wingbeats = sc.wingbeats
+        self.shipped_scales = np.zeros(4)
+        self.linearisation = linearise(sc.model, sc.set_point)
+
+    def design(self, log_scales: np.ndarray):
+        from dataclasses import replace
+
+        from flapping_sil.analysis.robobee_control import DesignError, design_regulator
+        from flapping_sil.analysis.wingbeat_tuning import GROUPS, DesignFailed
+
+        w = self.sc.weights
+        scaled = replace(w, **{g: getattr(w, g) / 10.0 ** (0.5 * z) for g, z in zip(GROUPS, log_scales)})
+        try:
+            d = design_regulator(self.sc.model, self.sc.set_point, scaled, self.linearisation)
+        except DesignError as exc:
+            raise DesignFailed(str(exc)) from None
+        return d.gains, float(np.max(np.abs(d.closed_loop_eigenvalues)))
+
+    def fly(self, gains, starts: np.ndarray, wingbeats: int) -> tuple[np.ndarray, np.ndarray]:
+        from flapping_sil.engine.robobee_loop import fly_regulated_batch
+
+        return fly_regulated_batch(self.sc.model, gains, starts, wingbeats, TICKS_PER_WINGBEAT,
+                                   self.sc.set_point.steps_per_period)
+
+    def errors(self, gains, sections: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        from flapping_sil.autopilot.robobee_regulator import WingbeatRegulator, body_coordinates
+
+        reference = WingbeatRegulator(gains)
+        attitude = np.empty(sections.shape[:2])
+        position = np.empty(sections.shape[:2])
+        for k in range(sections.shape[1]):
+            ref = reference.reference(k)
+            for r in range(sections.shape[0]):
+                body = body_coordinates(sections[r, k], gains.attitude_star) - ref
+                attitude[r, k] = np.linalg.norm(body[3:5])        # roll and pitch: yaw is not regulated
+                position[r, k] = np.linalg.norm(body[:3])
+        return attitude, position
+
+    def command_deviation(self, gains, commands: np.ndarray) -> np.ndarray:
+        span = gains.u_max - gains.u_min
+        held = span > 0.0
+        return np.max(np.abs(commands - gains.u_star)[..., held] / span[held], axis=-1)
+
+
+def tunable_plant(path: str | Path) -> _Tunable:
+    """The scenario's regulator as ``flapping-sil tune`` searches it."""
+    return _Tunable(_read(path))
