@@ -147,3 +147,26 @@ def test_a_wingbeat_robots_tuning_through_the_cluster_is_the_local_one(cluster):
     assert there.evaluations == here.evaluations
     assert np.array_equal(there.best.log_scales, here.best.log_scales) and there.best.cost == here.best.cost
     assert there.best.cases == here.best.cases
+
+
+def test_a_wingbeat_robots_identification_through_the_cluster_is_the_local_one(cluster, tmp_path):
+    """The four-bar robot's one-step fit: each generation's parameter sets predicted on the
+    workers (each loads the predictor from the scenario once) give the local fit."""
+    from flapping_sil.analysis import wingbeat_identify as wi
+    from flapping_sil.bags.wingbeat import export_flight, read_flight
+    from flapping_sil.engine.wingbeat_run import load_identifiable_plant, load_wingbeat_run
+
+    _, client = cluster
+    scenario = SCENARIOS / "fourbar_perturbation_nose_down.yaml"
+    run = load_wingbeat_run(scenario)
+    export_flight(run, tmp_path / "bag")
+    recorded = read_flight(tmp_path / "bag", run.input_names)
+    flights = [wi.RecordedFlight("bag", recorded.sections, recorded.inputs)]
+    free = [idf.FreeParameter("inertia_yy", 2.5e-6, 1e-5), idf.FreeParameter("lift_cl0", 1.0, 2.5)]
+    predictor = load_identifiable_plant(scenario)
+    here = wi.fit_wingbeats(wi.WingbeatProblem(predictor, flights, free), generations=2, population=3,
+                            landscape_points=0)
+    mapper = DaskMapper(client=client, progress=False)
+    there = wi.fit_wingbeats(wi.WingbeatProblem(predictor, flights, free, mapper=mapper, scenario=str(scenario),
+                                                chunks=4), generations=2, population=3, landscape_points=0)
+    assert there.values == here.values and there.fit.evaluations == here.fit.evaluations

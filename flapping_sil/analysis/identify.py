@@ -58,9 +58,9 @@ from flapping_sil.models import nimble
 from flapping_sil.models.nimble import NimbleParams
 from flapping_sil.models.nimble_driven import driven_pitch
 
-__all__ = ["ALIASES", "DragFit", "FREE_COLUMNS", "FreeParameter", "IdentifyError", "Manoeuvre", "PitchFit",
-           "PitchProblem", "SteadyFlight", "fit_drag", "fit_pitch", "load_trim_table", "manoeuvre_from_flight",
-           "steady_flights_from_flight"]
+__all__ = ["ALIASES", "DragFit", "FREE_COLUMNS", "FreeParameter", "GlobalFit", "IdentifyError", "Manoeuvre",
+           "PitchFit", "PitchProblem", "SteadyFlight", "fit_drag", "fit_pitch", "global_fit", "load_trim_table",
+           "manoeuvre_from_flight", "steady_flights_from_flight"]
 
 FloatArray = NDArray[np.float64]
 
@@ -387,12 +387,28 @@ class PitchFit:
         return dataclasses.replace(base, **dict(zip(self.names, self.values)))
 
 
-def fit_pitch(problem: PitchProblem, seed: int = 0, generations: int = 30, population: int = 10,
-              landscape_points: int = 21) -> PitchFit:
-    """The free parameters minimising the pitch error (module doc, step 2): differential
-    evolution over the box (``population`` × D candidates a generation, seeded), polished
-    by least squares; the identifiability figures at the optimum."""
-    bounds = [(p.lo, p.hi) for p in problem.free]
+@dataclass(frozen=True)
+class GlobalFit:
+    """What :func:`global_fit` finds: the values, standard errors (Gauss-Newton, residual
+    variance), correlation, residual RMS at the optimum and at the start, the search's size
+    and the cost over the first two parameters' box (None with fewer)."""
+
+    values: FloatArray
+    std: FloatArray
+    correlation: FloatArray
+    rms: float
+    start_rms: float
+    evaluations: int
+    generations: int
+    landscape: tuple[FloatArray, FloatArray, FloatArray] | None
+
+
+def global_fit(problem, bounds: Sequence[tuple[float, float]], start: FloatArray, seed: int = 0,
+               generations: int = 30, population: int = 10, landscape_points: int = 21) -> GlobalFit:
+    """Differential evolution over ``bounds`` (``population`` × D candidates a generation,
+    each generation one ``problem.cost(values (S, D))`` call, seeded), polished by least
+    squares on ``problem.residuals(values (D,))``; the identifiability figures at the
+    optimum; ``start``: the values the search starts from, for the report."""
     de = differential_evolution(lambda x: problem.cost(x.T), bounds,   # vectorised: x is (D, S)
                                 seed=seed, maxiter=generations, popsize=population,
                                 vectorized=True, updating="deferred", polish=False, tol=1e-8)
@@ -415,7 +431,7 @@ def fit_pitch(problem: PitchProblem, seed: int = 0, generations: int = 30, popul
     except np.linalg.LinAlgError:                     # a parameter the data do not see
         std = np.full(d, np.inf)
         corr = np.full((d, d), np.nan)
-    start = problem.cost(problem.base.as_array()[problem.columns][None])[0]
+    start_cost = problem.cost(np.asarray(start, dtype=float)[None])[0]
     grid = None
     if d >= 2 and landscape_points >= 2:
         a = np.linspace(bounds[0][0], bounds[0][1], landscape_points)
@@ -424,7 +440,17 @@ def fit_pitch(problem: PitchProblem, seed: int = 0, generations: int = 30, popul
         values = np.repeat(best[None, :], aa.size, axis=0)
         values[:, 0], values[:, 1] = aa.ravel(), bb.ravel()
         grid = (a, b, problem.cost(values).reshape(aa.shape))
-    return PitchFit(tuple(p.field for p in problem.free), tuple(float(v) for v in best), tuple(float(s) for s in std),
-                    corr, math.degrees(math.sqrt(float(resid @ resid) / n)), math.degrees(math.sqrt(start)),
-                    problem.evaluations, int(de.nit), grid, tuple(m.source for m in problem.manoeuvres))
+    return GlobalFit(best, std, corr, math.sqrt(float(resid @ resid) / n), math.sqrt(start_cost),
+                     problem.evaluations, int(de.nit), grid)
+
+
+def fit_pitch(problem: PitchProblem, seed: int = 0, generations: int = 30, population: int = 10,
+              landscape_points: int = 21) -> PitchFit:
+    """The free parameters minimising the pitch error (module doc, step 2): :func:`global_fit`."""
+    fit = global_fit(problem, [(p.lo, p.hi) for p in problem.free], problem.base.as_array()[problem.columns],
+                     seed, generations, population, landscape_points)
+    return PitchFit(tuple(p.field for p in problem.free), tuple(float(v) for v in fit.values),
+                    tuple(float(s) for s in fit.std), fit.correlation, math.degrees(fit.rms),
+                    math.degrees(fit.start_rms), fit.evaluations, fit.generations, fit.landscape,
+                    tuple(m.source for m in problem.manoeuvres))
 

@@ -84,20 +84,22 @@ def _pitch_section(fit: idf.PitchFit, start: NimbleParams, figure: str | None) -
     return text
 
 
-def _landscape_figure(fit: idf.PitchFit, path: Path) -> None:
+def _landscape_figure(landscape: tuple[np.ndarray, np.ndarray, np.ndarray], optimum: Sequence[float],
+                      names: Sequence[str], path: Path, label: str, rms_of_cost=np.sqrt) -> None:
+    """The cost over the first two parameters' box, the optimum marked."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    a, b, cost = fit.landscape
+    a, b, cost = landscape
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
-    log_rms = np.log10(np.maximum(np.degrees(np.sqrt(cost)), 1e-6))
+    log_rms = np.log10(np.maximum(rms_of_cost(cost), 1e-6))
     cs = ax.contourf(a, b, log_rms.T, levels=16, cmap="viridis")
-    fig.colorbar(cs, ax=ax, label="log10 rms pitch error [°]")
-    ax.plot(fit.values[0], fit.values[1], "r+", ms=12, label="identified")
-    ax.set_xlabel(_symbol(fit.names[0]))
-    ax.set_ylabel(_symbol(fit.names[1]))
+    fig.colorbar(cs, ax=ax, label=label)
+    ax.plot(optimum[0], optimum[1], "r+", ms=12, label="identified")
+    ax.set_xlabel(names[0])
+    ax.set_ylabel(names[1])
     ax.legend(loc="upper right", fontsize=8)
     ax.set_title("cost landscape (other parameters at the optimum)", fontsize=9)
     fig.tight_layout()
@@ -105,8 +107,8 @@ def _landscape_figure(fit: idf.PitchFit, path: Path) -> None:
     plt.close(fig)
 
 
-def write_params(params: NimbleParams, path: Path, note: str) -> None:
-    """A plant parameter file (config/nimble/*.yaml format) of ``params``."""
+def write_params(params, path: Path, note: str) -> None:
+    """A plant parameter file (config/nimble/*.yaml, config/fourbar/*.yaml format) of ``params``."""
     data = dataclasses.asdict(params)
     path.write_text(f"# written by flapping-sil identify: {note}\n" + yaml.safe_dump(data, sort_keys=False),
                     encoding="utf-8")
@@ -142,7 +144,8 @@ def run_identify(params: Path | None, trims: Sequence[Path], trim_table: Path | 
         figure = None
         if fit.landscape is not None:
             figure = "landscape.png"
-            _landscape_figure(fit, out / figure)
+            _landscape_figure(fit.landscape, fit.values, [_symbol(n) for n in fit.names[:2]], out / figure,
+                              "log10 rms pitch error [°]", lambda cost: np.degrees(np.sqrt(cost)))
         sections.append(_pitch_section(fit, base, figure))
         base = fit.params(base)
         identified += [_symbol(n) for n in fit.names]
@@ -155,4 +158,79 @@ def run_identify(params: Path | None, trims: Sequence[Path], trim_table: Path | 
     return 0
 
 
-__all__ = ["DEFAULT_RANGES", "parse_free", "run_identify", "write_params"]
+def _wingbeat_free(spec: str, predictor) -> idf.FreeParameter:
+    """``NAME`` (the robot's default range, else half to twice its value) or ``NAME:LO:HI``."""
+    name, *bounds = spec.split(":")
+    if name not in predictor.free_fields:
+        raise idf.IdentifyError(f"--free {spec!r}: the {predictor.robot}'s parameters are "
+                                f"{', '.join(predictor.free_fields)}")
+    if bounds:
+        if len(bounds) != 2:
+            raise idf.IdentifyError(f"--free {spec!r}: give NAME or NAME:LO:HI")
+        try:
+            return idf.FreeParameter(name, float(bounds[0]), float(bounds[1]))
+        except ValueError:
+            raise idf.IdentifyError(f"--free {spec!r}: LO and HI must be numbers") from None
+    if name in predictor.default_free:
+        return idf.FreeParameter(name, *predictor.default_free[name])
+    value = getattr(predictor.base, name)
+    if value == 0.0:
+        raise idf.IdentifyError(f"--free {spec!r}: {name} is 0 here; give its range, NAME:LO:HI")
+    return idf.FreeParameter(name, *sorted((0.5 * value, 2.0 * value)))
+
+
+def run_identify_wingbeats(scenario: Path, bags: Sequence[Path], namespace: str, free: Sequence[str] | None,
+                           out: Path, *, seed: int = 0, generations: int = 30, population: int = 10,
+                           scheduler: str | None = None) -> int:
+    """A wingbeat robot's parameters from recorded wingbeat flights (analysis/wingbeat_identify.py),
+    starting from the scenario's parameter set."""
+    from flapping_sil.analysis import wingbeat_identify as wi
+    from flapping_sil.bags.wingbeat import read_flight
+    from flapping_sil.engine.wingbeat_run import load_identifiable_plant, load_wingbeat_run
+
+    predictor = load_identifiable_plant(scenario)
+    input_names = load_wingbeat_run(scenario).input_names
+    free_params = [_wingbeat_free(s, predictor) for s in (free or list(predictor.default_free))]
+    flights = []
+    for bag in bags:
+        recorded = read_flight(bag, input_names, namespace)
+        flights.append(wi.RecordedFlight(str(bag), recorded.sections, recorded.inputs))
+    with open_mapper(scheduler, "candidates") as mapper:
+        problem = wi.WingbeatProblem(predictor, flights, free_params, mapper=mapper,
+                                     scenario=str(Path(scenario).resolve()),
+                                     chunks=2 * mapper.workers if mapper is not None else 1)
+        fit = wi.fit_wingbeats(problem, seed=seed, generations=generations, population=population)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = "\n".join(f"| {n} | {a:.5g} | {v:.5g} | {s:.2g} |"
+                     for n, a, v, s in zip(fit.names, fit.start_values, fit.values, fit.fit.std))
+    corr = fit.fit.correlation
+    pairs = [f"ρ({fit.names[i]}, {fit.names[j]}) = {corr[i, j]:.3f}"
+             for i in range(len(fit.names)) for j in range(i + 1, len(fit.names))]
+    figure = ""
+    if fit.fit.landscape is not None:
+        _landscape_figure(fit.fit.landscape, fit.values, fit.names, out / "landscape.png",
+                          "log10 rms one-step error (scaled)")
+        figure = "\n![cost landscape](landscape.png)\n"
+    identified = fit.record(predictor.base)
+    write_params(identified, out / "identified_params.yaml",
+                 f"{', '.join(fit.names)} identified from {len(bags)} bag(s), the rest as {scenario}")
+    report = "\n".join([
+        f"# flapping-sil identify: the {predictor.robot} (starting from {scenario})", "",
+        f"From {fit.wingbeats} recorded wingbeats ({', '.join(fit.sources)}): each predicted from its recorded "
+        "section state under its recorded command, the prediction's one-step error (position, attitude, "
+        "velocity, rate, each over the spread of its recorded change) minimised: differential evolution, "
+        f"{fit.fit.generations} generations, {fit.fit.evaluations} parameter sets (each generation one parallel "
+        "batch), then a least-squares polish.", "",
+        "| parameter | start | identified | std. error |", "|---|---|---|---|", rows, "",
+        f"One-step error (rms, scaled): {fit.fit.start_rms:.4g} with the starting values, {fit.fit.rms:.4g} "
+        "identified.", "",
+        f"Identifiability: {'; '.join(pairs) or 'one parameter'} (Gauss-Newton at the optimum; |ρ| near 1: the "
+        "data fix only a combination)." + figure, "",
+        f"The identified set: {out / 'identified_params.yaml'} (the robot's plant parameter file).", ""])
+    (out / "report.md").write_text(report, encoding="utf-8")
+    print(report, end="")
+    print(f"wrote {out / 'report.md'}, {out / 'identified_params.yaml'}")
+    return 0
+
+
+__all__ = ["DEFAULT_RANGES", "parse_free", "run_identify", "run_identify_wingbeats", "write_params"]

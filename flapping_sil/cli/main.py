@@ -95,9 +95,10 @@ def main(argv: list[str] | None = None) -> int:
                                                           "(evenly spaced; linear between)")
     _scheduler_argument(tun, "fly each generation's candidates")
 
-    idn = sub.add_parser("identify", help="the Nimble's model parameters from flight bags (Kajak et al. 2019 §3.5): "
+    idn = sub.add_parser("identify", help="model parameters from flight bags: the Nimble's (Kajak et al. 2019 §3.5: "
                                           "b_x, b_z by least squares from trimmed flights, then l_z, I_yy (or others) "
-                                          "by global optimisation of the pitch over recorded manoeuvres")
+                                          "by global optimisation of the pitch over recorded manoeuvres) or, with "
+                                          "--wingbeats, a wingbeat robot's (one-step prediction of each wingbeat)")
     idn.add_argument("--params", type=Path, default=None,
                      help="parameter set to start from (default config/nimble/closed_loop.yaml)")
     idn.add_argument("--trims", type=Path, nargs="+", default=[], metavar="BAG",
@@ -109,7 +110,13 @@ def main(argv: list[str] | None = None) -> int:
     idn.add_argument("--window", type=_window, default=None, metavar="START:END",
                      help="the part of each manoeuvre bag to fit [s of its stamps] (default: all)")
     idn.add_argument("--free", action="append", default=None, metavar="NAME[:LO:HI]",
-                     help="a parameter to identify from the manoeuvres, repeatable (default l_z and I_yy)")
+                     help="a parameter to identify, repeatable (default: the Nimble's l_z and I_yy; a wingbeat robot's pitch-plane pair)")
+    idn.add_argument("--wingbeats", type=Path, nargs="+", default=[], metavar="BAG",
+                     help="a wingbeat robot's recorded flights (section_state, actuator_controls): its parameters "
+                          "by one-step prediction of each wingbeat (with --scenario)")
+    idn.add_argument("--scenario", type=Path, default=None,
+                     help="with --wingbeats: the scenario whose robot and parameter set to start from")
+    idn.add_argument("--namespace", default="/", help="with --wingbeats: the robot's namespace in the bags")
     idn.add_argument("--trim-window-s", type=float, default=2.0, help="the end of each held set point averaged")
     idn.add_argument("--min-hold-s", type=float, default=4.0, help="shortest held set point that counts as a trim")
     idn.add_argument("--max-accel", type=float, default=0.3, help="m/s²: a window accelerating more is no trim")
@@ -302,6 +309,15 @@ def main(argv: list[str] | None = None) -> int:
         from flapping_sil.engine.distributed import SchedulerError
 
         try:
+            if args.wingbeats or args.scenario:
+                from flapping_sil.cli.identify import run_identify_wingbeats
+
+                if not (args.wingbeats and args.scenario) or args.trims or args.trim_table or args.manoeuvres:
+                    raise IdentifyError("a wingbeat robot is identified from --wingbeats BAG... with --scenario FILE "
+                                        "(and no Nimble --trims / --trim-table / --manoeuvres)")
+                return run_identify_wingbeats(args.scenario, args.wingbeats, args.namespace, args.free, args.out,
+                                              seed=args.seed, generations=args.generations,
+                                              population=args.population, scheduler=args.scheduler)
             return run_identify(args.params, args.trims, args.trim_table, args.manoeuvres, args.window, args.free,
                                 args.out, seed=args.seed, generations=args.generations, population=args.population,
                                 trim_window_s=args.trim_window_s, min_hold_s=args.min_hold_s,

@@ -26,7 +26,7 @@ from flapping_sil.models.integrators import new_work
 from flapping_sil.models.plant import OUT_FLAP_FREQ, OUT_FLAP_PHASE, OUT_FORCE_X, OUT_FORCE_Z, OUT_RATE_P, OUT_RATE_R
 from flapping_sil.sensors.imu import ImuParams
 
-__all__ = ["FourBarPlantSide", "RegulatedFlight", "fly_regulated", "fly_regulated_batch"]
+__all__ = ["FourBarPlantSide", "RegulatedFlight", "fly_regulated", "fly_regulated_batch", "predict_wingbeats"]
 
 FloatArray = NDArray[np.float64]
 _RATES = slice(OUT_RATE_P, OUT_RATE_R + 1)
@@ -114,6 +114,34 @@ def fly_regulated_batch(model: fb.FourBarModel, gains: FourBarGains, x0: FloatAr
     _batch(x, plant.params, g.u_star, g.x_star, g.attitude_star, g.gain, g.u_min, g.u_max, g.min_segment,
            wingbeats, steps_per_piece, sections, inputs)
     return sections, inputs
+
+
+@numba.njit(parallel=True, nogil=True, cache=True)
+def _predict(p, starts, commands, steps_per_piece, out):
+    n_sets = p.shape[0]
+    n_beats, n_state = starts.shape
+    for j in numba.prange(n_sets * n_beats):
+        s, k = j // n_beats, j % n_beats
+        x = starts[k].copy()
+        fb.fourbar_wingbeat(x, commands[k], p[s], steps_per_piece, np.empty((5, n_state)),
+                            np.empty(fb.N_RIGID_BODY_OUTPUTS + len(fb.EXTRA_OUTPUT_NAMES)), False,
+                            np.empty((0, n_state)))
+        out[s, k] = x
+
+
+def predict_wingbeats(params: FloatArray, starts: FloatArray, commands: FloatArray,
+                      steps_per_piece: int) -> FloatArray:
+    """Each wingbeat flown from its own start under its own command, for every parameter
+    vector (rows of ``params``): (sets, wingbeats, n_state), parallel over both. The
+    one-step predictions of identification (analysis/wingbeat_identify.py)."""
+    p = np.ascontiguousarray(np.atleast_2d(params), dtype=float)
+    x = _check_start(starts)
+    u = np.ascontiguousarray(commands, dtype=float)
+    if u.shape != (x.shape[0], 6):
+        raise ValueError(f"one command of 6 durations per start, got {u.shape} for {x.shape[0]} starts")
+    out = np.empty((p.shape[0], x.shape[0], fb.N_STATE))
+    _predict(p, x, u, steps_per_piece, out)
+    return out
 
 
 class FourBarPlantSide:

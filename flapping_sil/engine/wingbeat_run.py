@@ -27,8 +27,8 @@ from flapping_sil.paths import resolve
 from flapping_sil.sensors.mocap import MocapParams, load_mocap_params
 
 __all__ = ["BODY_STATES", "Controller", "MocapSpec", "PlantSide", "ROBOTS", "ScenarioFile", "WingbeatFlight",
-           "WingbeatRun", "WingbeatSamples", "fly_parts", "load_tunable_plant", "load_wingbeat_run", "mocap_pose",
-           "read_mocap", "read_scenario", "scenario_robot"]
+           "WingbeatRun", "WingbeatSamples", "fly_parts", "load_identifiable_plant", "load_tunable_plant",
+           "load_wingbeat_run", "mocap_pose", "read_mocap", "read_scenario", "scenario_robot"]
 
 FloatArray = NDArray[np.float64]
 
@@ -190,6 +190,20 @@ def load_tunable_plant(path: str | Path):
     """The regulator of a wingbeat robot's scenario as ``flapping-sil tune`` searches it
     (its module's ``tunable_plant``: analysis/wingbeat_tuning.TunablePlant)."""
     return _robot_module(path).tunable_plant(path)
+
+
+def load_identifiable_plant(path: str | Path):
+    """The model of a wingbeat robot's scenario as ``flapping-sil identify`` fits it to recorded
+    wingbeats (its module's ``identifiable_plant``: analysis/wingbeat_identify.WingbeatPredictor);
+    ConfigError for a robot whose module has none."""
+    module = _robot_module(path)
+    if not hasattr(module, "identifiable_plant"):
+        raise ConfigError(str(path), "robot", f"identification from wingbeat bags is not available for the "
+                                              f"{scenario_robot(path)} (robots with it: "
+                                              + ", ".join(r for r, m in sorted(ROBOTS.items())
+                                                          if hasattr(importlib.import_module(m), "identifiable_plant"))
+                                              + ")")
+    return module.identifiable_plant(path)
 
 
 def fly_parts(run: WingbeatRun) -> WingbeatFlight:

@@ -12,6 +12,7 @@ the same run; :func:`wingbeat_run` gives it to the robot-neutral graph
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,7 +28,7 @@ from flapping_sil.paths import resolve
 from flapping_sil.sensors.imu import ImuParams, load_imu_params
 from flapping_sil.sensors.mocap import MocapParams
 
-__all__ = ["FourBarRun", "ROBOT", "load_fourbar_run", "tunable_plant", "wingbeat_run"]
+__all__ = ["FourBarRun", "ROBOT", "identifiable_plant", "load_fourbar_run", "tunable_plant", "wingbeat_run"]
 
 ROBOT = "fourbar"
 TOP_KEYS = {"name", "description", "robot", "plant", "controller", "perturbation", "wingbeats", "imu", "mocap"}
@@ -176,3 +177,33 @@ class _Tunable:
 def tunable_plant(path: str | Path) -> _Tunable:
     """The scenario's regulator as ``flapping-sil tune`` searches it."""
     return _Tunable(load_fourbar_run(path))
+
+
+class _Identifiable:
+    """The four-bar model as ``flapping-sil identify`` fits it to recorded wingbeats
+    (analysis/wingbeat_identify.py): any float parameter freed, each wingbeat predicted by
+    the batch loop's own wingbeat (engine/fourbar_loop.predict_wingbeats)."""
+
+    robot = ROBOT
+    free_fields = tuple(f.name for f in dataclasses.fields(fb.FourBarParams) if f.type in (float, "float"))
+    #: freed when none is named: the pitch plane's pair (the stroke plane's height above the
+    #: CoM and the pitch inertia, as l_z and I_yy for the Nimble): the inertia half to twice
+    #: Table 1's, the height within ±1 cm (the wing is 7.5 cm long)
+    default_free = {"inertia_yy": (2.5e-6, 1e-5), "shoulder_height": (-0.01, 0.01)}
+
+    def __init__(self, run: FourBarRun) -> None:
+        self.base = run.model.params
+        self.steps_per_piece = run.orbit.steps_per_piece
+
+    def predict(self, records, bodies: np.ndarray, commands: np.ndarray) -> np.ndarray:
+        from flapping_sil.engine.fourbar_loop import predict_wingbeats
+
+        params = np.array([fb.FourBarModel(r).as_array() for r in records])
+        starts = np.zeros((bodies.shape[0], fb.N_STATE))
+        starts[:, fb.S_X:fb.S_X + 13] = bodies              # at a section: drive phase 0
+        return predict_wingbeats(params, starts, commands, self.steps_per_piece)[..., fb.S_X:fb.S_X + 13]
+
+
+def identifiable_plant(path: str | Path) -> _Identifiable:
+    """The scenario's model as ``flapping-sil identify`` fits it to recorded wingbeats."""
+    return _Identifiable(load_fourbar_run(path))
