@@ -170,3 +170,16 @@ def test_a_wingbeat_robots_identification_through_the_cluster_is_the_local_one(c
     there = wi.fit_wingbeats(wi.WingbeatProblem(predictor, flights, free, mapper=mapper, scenario=str(scenario),
                                                 chunks=4), generations=2, population=3, landscape_points=0)
     assert there.values == here.values and there.fit.evaluations == here.fit.evaluations
+
+
+def test_a_wingbeat_robots_robustness_through_the_cluster_is_the_local_one(cluster):
+    from flapping_sil.analysis import wingbeat_robustness as wr
+    from flapping_sil.engine.wingbeat_run import load_tunable_plant
+
+    _, client = cluster
+    path = ROOT / "config" / "robustness" / "fourbar_hover.yaml"
+    spec = dataclasses.replace(wr.load_spec(path), samples=10)
+    plant = load_tunable_plant(spec.scenario)
+    here = wr.run_robustness(spec, plant)
+    there = wr.run_robustness(spec, plant, mapper=DaskMapper(client=client, progress=False), remote=(str(path), None))
+    assert there.outcomes == here.outcomes

@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,13 +41,16 @@ from flapping_sil.config import ConfigError, build, load_yaml, param
 
 __all__ = ["CaseMeasures", "DesignFailed", "Evaluation", "GROUPS", "Recovery", "Requirements", "Search", "TunablePlant",
            "WingbeatTuneResult", "evaluate", "evaluate_remote", "linear_optimum", "load_requirements", "measure_cases",
-           "tune_wingbeat"]
+           "measure_starts", "tune_wingbeat"]
 
 FloatArray = NDArray[np.float64]
 #: The state groups whose Bryson weights a candidate scales (both robots' designs).
 GROUPS = ("position", "attitude", "velocity", "rate")
 #: An attitude further off than this at any section: the robot fell [rad].
 FALLEN_RAD = math.pi / 2
+#: A command deviation below this (the robot's own measure: a share of the period or of
+#: the input's range) is settled whatever its peak: a hover's rounding drift is no recovery.
+SETTLE_FLOOR = 1e-4
 
 
 class DesignFailed(Exception):
@@ -64,13 +67,18 @@ class TunablePlant(Protocol):
     start: FloatArray                 # the scenario's own start (its perturbation applied)
     wingbeats: int                    # the scenario's
     shipped_scales: FloatArray        # the log10 group scales of the scenario's own design
+    base_params: Any                  # the scenario's parameter record
 
     def design(self, log_scales: FloatArray) -> tuple[Any, float]:
         """(gains, max closed-loop |λ|) for the scaled weights; DesignFailed if none."""
 
-    def fly(self, gains: Any, starts: FloatArray, wingbeats: int) -> tuple[FloatArray, FloatArray]:
+    def fly(self, gains: Any, starts: FloatArray, wingbeats: int, params: Any = None) -> tuple[FloatArray, FloatArray]:
         """(sections (runs, wingbeats + 1, n_state), commands (runs, wingbeats, n_input))
-        of the batch loop from each start."""
+        of the batch loop from each start; ``params``: the robot's parameter record to fly
+        (None: the scenario's; the design stays the scenario's)."""
+
+    def load_gains(self, path: str | Path) -> Any:
+        """A gains file (tune's) of this robot's regulator."""
 
     def errors(self, gains: Any, sections: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(attitude [rad], position [m]) off the set point's orbit at every section."""
@@ -172,26 +180,37 @@ def _settled(deviation: FloatArray, fraction: float) -> int | None:
     peak = float(np.max(deviation)) if deviation.size else 0.0
     if not math.isfinite(peak):
         return None
-    if peak == 0.0:
+    above = np.nonzero(deviation > max(fraction * peak, SETTLE_FLOOR))[0]
+    if above.size == 0:                   # the command never moved more than the floor
         return 0
-    last = int(np.nonzero(deviation > fraction * peak)[0][-1]) + 1
+    last = int(above[-1]) + 1
     return last if last < deviation.size else None
 
 
 def measure_cases(plant: TunablePlant, gains: Any, req: Requirements) -> tuple[CaseMeasures, ...]:
     """Fly every case in one batch from the set point's perturbed orbit; its measures."""
     starts = np.array([perturb(plant.nominal, plant.body_index, c.kind, c.size) for c in req.cases])
-    sections, commands = plant.fly(gains, starts, req.recovery.wingbeats)
+    return measure_starts(plant, gains, starts, [_case_name(c) for c in req.cases], req.recovery)
+
+
+def measure_starts(plant: TunablePlant, gains: Any, starts: FloatArray, names: Sequence[str], recovery: Recovery,
+                   params: Any = None) -> tuple[CaseMeasures, ...]:
+    """Fly from each start in one batch (with the robot's parameter record ``params``, None:
+    the scenario's) and measure each recovery. With the design's own model the command
+    settles on the trim u*; with other values (a model error) on the trim that error leaves
+    it, so settling is then judged against the last wingbeat's command."""
+    sections, commands = plant.fly(gains, starts, recovery.wingbeats, params)
     attitude, position = plant.errors(gains, sections)
-    deviation = plant.command_deviation(gains, commands)
+    settled_on = commands if params is None else commands - commands[:, -1:] + np.asarray(gains.u_star)
+    deviation = plant.command_deviation(gains, settled_on)
     low, high = np.asarray(gains.u_min), np.asarray(gains.u_max)
     out = []
-    for i, c in enumerate(req.cases):
+    for i, name in enumerate(names):
         finite = bool(np.all(np.isfinite(sections[i])))
         fell = not finite or bool(np.any(~(attitude[i] <= FALLEN_RAD)))
         at_bound = (commands[i] <= low * (1 + 1e-12)) | (commands[i] >= high * (1 - 1e-12))
-        settled = None if fell else _settled(deviation[i], req.recovery.settle_fraction)
-        out.append(CaseMeasures(_case_name(c), fell, settled,
+        settled = None if fell else _settled(deviation[i], recovery.settle_fraction)
+        out.append(CaseMeasures(name, fell, settled,
                                 math.degrees(float(attitude[i, -1])) if finite else math.inf,
                                 float(position[i, -1]) if finite else math.inf,
                                 int(np.count_nonzero(np.any(at_bound, axis=1)))))

@@ -128,9 +128,12 @@ def main(argv: list[str] | None = None) -> int:
 
     rob = sub.add_parser("robustness", help="the shipped controller under faults and parameter uncertainty: a "
                                             "Monte-Carlo in the batch engine; success rate, worst cases as scenarios")
-    rob.add_argument("spec", type=Path, help="robustness spec YAML (config/robustness/nimble_step.yaml)")
+    rob.add_argument("spec", type=Path, help="robustness spec YAML (config/robustness/nimble_step.yaml, "
+                                             "fourbar_hover.yaml, robobee_hover.yaml)")
     rob.add_argument("--samples", type=int, default=None, help="override the spec's sample count")
     rob.add_argument("--out", type=Path, default=Path("out/robustness"))
+    rob.add_argument("--gains", type=Path, default=None,
+                     help="a wingbeat robot's gains file (flapping-sil tune's) to judge instead of the scenario's design")
     _scheduler_argument(rob, "fly the samples in chunks")
 
     fbc = sub.add_parser("wingbeat-compare", help="a recorded bag of a wingbeat-resolved robot (four-bar, RoboBee) "
@@ -330,7 +333,7 @@ def main(argv: list[str] | None = None) -> int:
         from flapping_sil.engine.distributed import SchedulerError
 
         try:
-            return run_robustness_cli(args.spec, args.out, args.samples, args.scheduler)
+            return run_robustness_cli(args.spec, args.out, args.samples, args.scheduler, args.gains)
         except (ConfigError, SchedulerError, ValueError) as exc:
             print(f"flapping-sil robustness: {exc}", file=sys.stderr)
             return 2

@@ -53,13 +53,25 @@ def _faults_text(outcome) -> str:
                      + json.dumps(f.settings(), sort_keys=True) for f in outcome.sample.faults) or "none"
 
 
-def run_robustness_cli(spec_path: Path, out: Path, samples: int | None, scheduler: str | None) -> int:
+def run_robustness_cli(spec_path: Path, out: Path, samples: int | None, scheduler: str | None,
+                       gains_file: Path | None = None) -> int:
+    from dataclasses import replace
+
+    from flapping_sil.config import ConfigError, load_yaml
+    from flapping_sil.engine.wingbeat_run import ROBOTS
+
+    if samples is not None and samples < 1:
+        raise ValueError(f"--samples must be at least 1, got {samples}")
+    robot = load_yaml(spec_path).get("robot", "nimble")
+    if robot in ROBOTS:
+        return _run_wingbeat_robustness(spec_path, out, samples, scheduler, gains_file)
+    if robot != "nimble":
+        raise ConfigError(str(spec_path), "robot", f"no such robot {robot!r} (nimble, {', '.join(sorted(ROBOTS))})")
+    if gains_file is not None:
+        raise ConfigError(str(spec_path), "robot", "--gains is a wingbeat robot's gains file; the Nimble's gains "
+                                                   "come from the scenario")
     spec = load_spec(spec_path)
     if samples is not None:
-        if samples < 1:
-            raise ValueError(f"--samples must be at least 1, got {samples}")
-        from dataclasses import replace
-
         spec = replace(spec, samples=samples)
     with open_mapper(scheduler, "chunks of samples") as mapper:
         result = run_robustness(spec, mapper)
@@ -118,6 +130,92 @@ def run_robustness_cli(spec_path: Path, out: Path, samples: int | None, schedule
     (out / "report.md").write_text(report, encoding="utf-8")
     print(report, end="")
     print(f"wrote {out / 'report.md'}, {out / 'samples.csv'}, {out / 'tracking_errors.png'}")
+    return 0
+
+
+def _run_wingbeat_robustness(spec_path: Path, out: Path, samples: int | None, scheduler: str | None,
+                             gains_file: Path | None) -> int:
+    """A wingbeat robot's regulator under model uncertainty from perturbed starts
+    (analysis/wingbeat_robustness.py): report, per-sample table, the worst samples as
+    parameter and scenario files that fly them again."""
+    from dataclasses import asdict, replace
+
+    from flapping_sil.analysis import wingbeat_robustness as wr
+    from flapping_sil.engine.wingbeat_run import load_tunable_plant
+
+    spec = wr.load_spec(spec_path)
+    if samples is not None:
+        spec = replace(spec, samples=samples)
+    plant = load_tunable_plant(spec.scenario)
+    if plant.robot != spec.robot:
+        raise ValueError(f"{spec_path} names robot {spec.robot}, its scenario {spec.scenario} is the {plant.robot}'s")
+    gains = plant.load_gains(gains_file) if gains_file is not None else None
+    with open_mapper(scheduler, "chunks of samples") as mapper:
+        result = wr.run_robustness(spec, plant, gains, mapper=mapper,
+                                   remote=(str(Path(spec_path).resolve()),
+                                           str(Path(gains_file).resolve()) if gains_file else None))
+    out.mkdir(parents=True, exist_ok=True)
+    n, ok = len(result.outcomes), result.successes
+    lo, hi = result.interval
+    judged = f"the gains file {gains_file}" if gains_file else f"the scenario's design ({plant.scenario})"
+    kinds = {}
+    for o in result.outcomes:
+        hit, good = kinds.get(o.perturbation[0], (0, 0))
+        kinds[o.perturbation[0]] = (hit + 1, good + o.success)
+    kind_rows = [f"| {k} | {hit} | {_rate(good, hit)} |" for k, (hit, good) in kinds.items()]
+    shift_rows = [f"| {k} | {a:+.1%} | {b:+.1%} |" if getattr(plant.base_params, k) else f"| {k} | {a:+.3g} | {b:+.3g} |"
+                  for k, (a, b) in result.shift(plant.base_params).items()]
+    worst_rows = []
+    for o in result.worst(5):
+        params_name, scenario_name = f"sample_{o.index}_params.yaml", f"sample_{o.index}.yaml"
+        record = replace(plant.base_params, **o.parameters)
+        (out / params_name).write_text(f"# {spec.source}: robustness sample {o.index}'s parameters\n"
+                                       + yaml.safe_dump(asdict(record), sort_keys=False), encoding="utf-8")
+        scenario = yaml.safe_load(Path(spec.scenario).read_text(encoding="utf-8"))
+        scenario["name"] = f"{scenario.get('name', plant.scenario)}_sample_{o.index}"
+        scenario.setdefault("plant", {})["params"] = str((out / params_name).resolve())
+        scenario["perturbation"] = {"kind": o.perturbation[0], "size": o.perturbation[1]}
+        scenario["wingbeats"] = spec.success.wingbeats
+        if gains_file is None:
+            header = f"# {spec.source}: robustness sample {o.index}; fly it again with\n"
+        else:
+            header = (f"# {spec.source}: robustness sample {o.index} (gains {gains_file}: "
+                      f"--param controller:gains_file:=...); fly it again with\n")
+        (out / scenario_name).write_text(header + f"#   flapping-sil run {out / scenario_name}\n"
+                                         + yaml.safe_dump(scenario, sort_keys=False), encoding="utf-8")
+        drawn = ", ".join(f"{k} {v:.4g}" for k, v in o.parameters.items()) or "nominal"
+        worst_rows.append(f"| {o.index} | {o.perturbation[0]} {o.perturbation[1]:+.3g} | {'; '.join(o.violations)} | "
+                          f"{drawn} | [{scenario_name}]({scenario_name}) |")
+    s = spec.success
+    uncertainty = ", ".join(f"{u.field} ±{u.sigma:.0%}" if u.relative else f"{u.field} ±{u.sigma:g}"
+                            for u in spec.parameters) or "none"
+    starts = ", ".join(f"{p.kind} [{p.lo:g}, {p.hi:g}]" for p in spec.perturbations) or "none"
+    report = "\n".join([
+        f"# flapping-sil robustness: {spec.source}", "",
+        f"{n} samples (seed {spec.seed}) of the {plant.robot}'s regulator, {judged}; model uncertainty (1σ) "
+        f"{uncertainty}; each sample from one perturbed start ({starts}).", "",
+        f"Success ({s.wingbeats} wingbeats, no fall, the command settled by wingbeat {s.settle_wingbeats}, within "
+        f"{s.final_attitude_deg:g}° and {1e3 * s.final_position_m:g} mm of the set point's orbit at the end, at most "
+        f"{s.max_saturated_wingbeats} wingbeats with a command at its bound): **{ok} of {n} ({ok / n:.1%}; Wilson 95 % "
+        f"interval {lo:.1%} – {hi:.1%})**.", "",
+        "| start | samples | success |", "|---|---|---|", *kind_rows, "",
+        "Which uncertain parameters the failures share (mean deviation from the scenario's value):", "",
+        "| parameter | successes | failures |", "|---|---|---|", *shift_rows, "",
+        "## The worst samples", "", "| sample | start | why | parameters | scenario |", "|---|---|---|---|---|",
+        *worst_rows, ""])
+    with (out / "samples.csv").open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(["sample", "success", "start", "size", "fell", "settled_wingbeat", "final_attitude_deg",
+                    "final_position_m", "saturated_wingbeats", "violations", *(u.field for u in spec.parameters)])
+        for o in result.outcomes:
+            m = o.measures
+            w.writerow([o.index, int(o.success), o.perturbation[0], f"{o.perturbation[1]:.6g}", int(m.fell),
+                        "" if m.settled_wingbeat is None else m.settled_wingbeat, f"{m.final_attitude_deg:.5g}",
+                        f"{m.final_position_m:.5g}", m.saturated_wingbeats, "; ".join(o.violations),
+                        *(f"{o.parameters[u.field]:.6g}" for u in spec.parameters)])
+    (out / "report.md").write_text(report, encoding="utf-8")
+    print(report, end="")
+    print(f"wrote {out / 'report.md'}, {out / 'samples.csv'}")
     return 0
 
 

@@ -143,6 +143,7 @@ class _Tunable:
         self.start = run.start.copy()
         self.wingbeats = run.wingbeats
         self.shipped_scales = np.asarray(run.design.log_scales, dtype=float).copy()
+        self.base_params = run.model.params
 
     def design(self, log_scales: np.ndarray):
         from flapping_sil.analysis.fourbar_control import DesignError, design_at
@@ -155,10 +156,16 @@ class _Tunable:
             raise DesignFailed(str(exc)) from None
         return design.gains, design.spectral_radius
 
-    def fly(self, gains, starts: np.ndarray, wingbeats: int) -> tuple[np.ndarray, np.ndarray]:
+    def fly(self, gains, starts: np.ndarray, wingbeats: int, params=None) -> tuple[np.ndarray, np.ndarray]:
         from flapping_sil.engine.fourbar_loop import fly_regulated_batch
 
-        return fly_regulated_batch(self.run.model, gains, starts, wingbeats, self.run.orbit.steps_per_piece)
+        model = self.run.model if params is None else dataclasses.replace(self.run.model, params=params)
+        return fly_regulated_batch(model, gains, starts, wingbeats, self.run.orbit.steps_per_piece)
+
+    def load_gains(self, path: str | Path):
+        from flapping_sil.autopilot.fourbar_regulator import FourBarGains
+
+        return FourBarGains.load(path)
 
     def errors(self, gains, sections: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         w0, v0 = self.nominal[fb.S_QW], self.nominal[fb.S_QX:fb.S_QZ + 1]

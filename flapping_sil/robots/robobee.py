@@ -282,6 +282,7 @@ class _Tunable:
         self.start = sc.start.copy()
         self.wingbeats = sc.wingbeats
         self.shipped_scales = np.zeros(4)
+        self.base_params = sc.model.params
         self.linearisation = linearise(sc.model, sc.set_point)
 
     def design(self, log_scales: np.ndarray):
@@ -298,11 +299,19 @@ class _Tunable:
             raise DesignFailed(str(exc)) from None
         return d.gains, float(np.max(np.abs(d.closed_loop_eigenvalues)))
 
-    def fly(self, gains, starts: np.ndarray, wingbeats: int) -> tuple[np.ndarray, np.ndarray]:
+    def fly(self, gains, starts: np.ndarray, wingbeats: int, params=None) -> tuple[np.ndarray, np.ndarray]:
+        from dataclasses import replace
+
         from flapping_sil.engine.robobee_loop import fly_regulated_batch
 
-        return fly_regulated_batch(self.sc.model, gains, starts, wingbeats, TICKS_PER_WINGBEAT,
+        model = self.sc.model if params is None else replace(self.sc.model, params=params)
+        return fly_regulated_batch(model, gains, starts, wingbeats, TICKS_PER_WINGBEAT,
                                    self.sc.set_point.steps_per_period)
+
+    def load_gains(self, path: str | Path):
+        from flapping_sil.autopilot.robobee_regulator import RegulatorGains
+
+        return RegulatorGains.load(path)
 
     def errors(self, gains, sections: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         from flapping_sil.autopilot.robobee_regulator import WingbeatRegulator, body_coordinates
