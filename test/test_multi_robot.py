@@ -113,6 +113,43 @@ def _signal_soon(pattern: str, sig: signal.Signals, log: io.StringIO, sent: list
     return thread
 
 
+def _signal_mid_flight(pattern: str, sig: signal.Signals, sent: list, commands: str, after: int) -> threading.Thread:
+    """Send ``sig`` to the process whose command line matches ``pattern`` once ``after``
+    messages have come on ``commands``: mid-flight whatever the load (2 s after both robots
+    started flying, a loaded run's controller had not yet sent its first command)."""
+    from rclpy.context import Context
+    from rclpy.qos import QoSProfile
+
+    from flapping_sil.msg import ActuatorCommand
+
+    def send() -> None:
+        import os
+
+        context = Context()
+        rclpy.init(context=context)
+        node = rclpy.create_node("mid_flight_watch", context=context)
+        seen = []
+        node.create_subscription(ActuatorCommand, commands, lambda m: seen.append(1), QoSProfile(depth=10))
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        try:
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline and len(seen) < after:
+                executor.spin_once(timeout_sec=0.1)
+            pids = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True).stdout.split()
+            if len(seen) >= after and pids:
+                os.kill(int(pids[0]), sig)
+                sent.append(time.monotonic())
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.shutdown(context=context)
+
+    thread = threading.Thread(target=send)
+    thread.start()
+    return thread
+
+
 def test_a_robot_that_dies_stops_the_whole_simulation(tmp_path):
     robots = [Robot("/nimble1", scenario(tmp_path, "a", 30.0)), Robot("/nimble2", scenario(tmp_path, "b", 30.0))]
     log, killed = io.StringIO(), []
@@ -134,7 +171,8 @@ def test_a_robots_silent_controller_ends_the_simulation_with_its_plants_watchdog
     unacknowledged by the frozen reader, and the clock node may time out meanwhile: 3 too.)"""
     robots = [Robot("/nimble1", scenario(tmp_path, "a", 30.0)), Robot("/nimble2", scenario(tmp_path, "b", 30.0))]
     log, stopped = io.StringIO(), []
-    freezer = _signal_soon(f"autopilot_node.*{robots[1].scenario}", signal.SIGSTOP, log, stopped)
+    freezer = _signal_mid_flight(f"autopilot_node.*{robots[1].scenario}", signal.SIGSTOP, stopped,
+                                 "/nimble2" + topics.TOPIC_COMMAND, after=200)
     code = run_simulation(robots, log=log, node_params={"plant": ["watchdog_timeout_s:=0.5"]})
     freezer.join()
     text = log.getvalue()

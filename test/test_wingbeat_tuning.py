@@ -115,6 +115,10 @@ def test_the_robobee_errors_follow_its_moving_reference_point():
      "search.decades"),
     ("robot: fourbar\ncases: [{kind: roll, size: 5}]\n", "scenario"),
     ("robot: fourbar\nscenario: fourbar_hover\ncases: [{kind: roll, size: 5}]\ngains: {}\n", "gains"),
+    ("robot: fourbar\nscenario: fourbar_hover\ncases: [{kind: roll, size: 5}]\nrobust: {samples: 3}\n",
+     "robust.samples"),
+    ("robot: fourbar\nscenario: fourbar_hover\ncases: [{kind: roll, size: 5}]\nuncertainty: {mass: -1}\n",
+     "uncertainty.mass"),
 ])
 def test_bad_requirements_say_what_is_wrong(tmp_path, text, key):
     path = tmp_path / "req.yaml"
@@ -136,13 +140,15 @@ def test_a_robobee_schedule_and_a_nimble_schedule_flag_are_refused(tmp_path, cap
 
 
 def test_tune_finds_fourbar_weights_that_recover_and_the_graph_flies_them(tmp_path, capsys):
-    """The shipped requirements at the default budget: the scenario's hand-picked design
-    touches a bound, Eq. (5) alone falls from every case, the tuned design meets them all,
-    and the node graph flies its gains file as the batch loop does, bit for bit."""
+    """The shipped requirements (6 generations of 5 per dimension; the default 12 × 8 is
+    docs/tuning.md's): the scenario's hand-picked design touches a bound, Eq. (5) alone falls
+    from every case, the tuned design meets them all, and the node graph flies its gains file
+    as the batch loop does, bit for bit."""
     from flapping_sil.autopilot.fourbar_regulator import FourBarGains
     from flapping_sil.cli.main import main
 
-    code = main(["tune", str(TUNING / "fourbar_lqr.yaml"), "--out", str(tmp_path), "--verify-in-graph"])
+    code = main(["tune", str(TUNING / "fourbar_lqr.yaml"), "--out", str(tmp_path), "--generations", "6",
+                 "--population", "5", "--verify-in-graph"])
     report = capsys.readouterr().out
     assert code == 0, report
     assert "The tuned design meets every requirement" in report
@@ -167,3 +173,25 @@ def test_tune_writes_robobee_gains_the_node_graph_flies(tmp_path, capsys):
     assert "(identical, bit for bit)" in report
     gains = RegulatorGains.load(tmp_path / "robobee_gains.npz")
     assert gains.gain.shape == (4, 15)
+
+
+def test_robust_requirements_judge_every_candidate_under_the_drawn_models_too(fourbar):
+    """With ``robust.samples`` each candidate also flies every case under models drawn from
+    ``uncertainty`` (the same draws for every candidate): a violation under a drawn model
+    is named by it, and the nominal model's own measures are unchanged."""
+    import dataclasses
+
+    req, plant = fourbar
+    robust = dataclasses.replace(req, uncertainty=(wt.Uncertainty("inertia_yy", 0.3, True),),
+                                 robust=wt.Robust(samples=3, seed=1))
+    models = wt.robust_models(plant, robust)
+    assert [m.inertia_yy for m in models] == [m.inertia_yy for m in wt.robust_models(plant, robust)]
+    assert len({m.inertia_yy for m in models}) == 3 and all(m.mass == plant.base_params.mass for m in models)
+    plain, judged = (wt.evaluate(plant, r, plant.shipped_scales) for r in (req, robust))
+    assert judged.cases == plain.cases
+    assert set(plain.violations) <= set(judged.violations)
+    extra = [v for v in judged.violations if v not in plain.violations]
+    assert extra and all(v.startswith("model ") for v in extra) and judged.cost > plain.cost
+    bad = dataclasses.replace(robust, uncertainty=(wt.Uncertainty("shoulder_height", 0.1, True),))
+    with pytest.raises(ConfigError, match="absolute"):
+        wt.evaluate(plant, bad, plant.shipped_scales)

@@ -40,18 +40,14 @@ import numpy as np
 
 from flapping_sil.analysis.perturbations import PERTURBATIONS, perturb
 from flapping_sil.analysis.robustness import wilson_interval
-from flapping_sil.analysis.wingbeat_tuning import CaseMeasures, Recovery, TunablePlant, measure_starts
+from flapping_sil.analysis.wingbeat_tuning import (
+    CaseMeasures, Recovery, TunablePlant, Uncertainty, check_uncertainty, draw_parameters, measure_starts,
+    parse_uncertainty, recovery_violations, scenario_path,
+)
 from flapping_sil.config import ConfigError, build, load_yaml
 
 __all__ = ["WingbeatOutcome", "WingbeatRobustness", "WingbeatRobustnessSpec", "load_spec", "remote_samples",
            "run_robustness"]
-
-
-@dataclass(frozen=True)
-class Uncertainty:
-    field: str
-    sigma: float
-    relative: bool
 
 
 @dataclass(frozen=True)
@@ -84,33 +80,18 @@ def _range(value: Any, source: str, key: str) -> tuple[float, float]:
 
 def load_spec(path: str | Path) -> WingbeatRobustnessSpec:
     """A wingbeat robot's robustness spec (module docstring); ConfigError names what is wrong."""
-    from flapping_sil.paths import resolve
-
     source = str(path)
     data = load_yaml(path)
     known = {"robot", "scenario", "samples", "seed", "parameters", "perturbations", "success", "description"}
     unknown = set(data) - known
     if unknown:
         raise ConfigError(source, sorted(unknown)[0], f"unknown key (known keys: {', '.join(sorted(known))})")
-    scenario = data.get("scenario")
-    if not isinstance(scenario, str) or not scenario:
-        raise ConfigError(source, "scenario", "name the scenario whose regulator is judged")
-    scenario_path = (resolve(scenario, Path(path).resolve().parent) if scenario.endswith((".yaml", ".yml"))
-                     else resolve(f"scenarios/{scenario}.yaml"))
+    scenario = scenario_path(data, path, "judged")
     samples, seed = data.get("samples", 200), data.get("seed", 0)
     for key, value, lo in (("samples", samples, 1), ("seed", seed, 0)):
         if isinstance(value, bool) or not isinstance(value, int) or value < lo:
             raise ConfigError(source, key, f"expected a whole number of at least {lo}, got {value!r}")
-    params = []
-    for name, value in (data.get("parameters") or {}).items():
-        if isinstance(value, dict) and set(value) == {"sigma"}:
-            sigma, relative = value["sigma"], False
-        else:
-            sigma, relative = value, True
-        if isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or not sigma >= 0.0:
-            raise ConfigError(source, f"parameters.{name}", f"expected a 1-sigma >= 0 (relative) or {{sigma: S}} "
-                                                            f"(absolute), got {value!r}")
-        params.append(Uncertainty(str(name), float(sigma), relative))
+    params = parse_uncertainty(data.get("parameters"), source, "parameters")
     perturbations = []
     for i, item in enumerate(data.get("perturbations") or []):
         if not isinstance(item, dict) or set(item) != {"kind", "size"}:
@@ -120,7 +101,7 @@ def load_spec(path: str | Path) -> WingbeatRobustnessSpec:
                                                                  f"{', '.join(PERTURBATIONS)}")
         perturbations.append(PerturbationRange(item["kind"], *_range(item["size"], source, f"perturbations[{i}].size")))
     success = build(Recovery, data.get("success") or {}, source, "success.")
-    return WingbeatRobustnessSpec(source, str(data.get("robot")), scenario_path, samples, seed, tuple(params),
+    return WingbeatRobustnessSpec(source, str(data.get("robot")), scenario, samples, seed, params,
                                   tuple(perturbations), success)
 
 
@@ -172,39 +153,11 @@ class WingbeatRobustness:
         return sorted((o for o in self.outcomes if not o.success), key=badness, reverse=True)[:n]
 
 
-def _violations(m: CaseMeasures, r: Recovery) -> tuple[str, ...]:
-    if m.fell:
-        return ("falls",)
-    out = []
-    if m.settled_wingbeat is None or m.settled_wingbeat > r.settle_wingbeats:
-        out.append("not settled" if m.settled_wingbeat is None else f"settled after {m.settled_wingbeat}")
-    if m.final_attitude_deg > r.final_attitude_deg:
-        out.append(f"final attitude error {m.final_attitude_deg:.2f}°")
-    if m.final_position_m > r.final_position_m:
-        out.append(f"final position error {1e3 * m.final_position_m:.1f} mm")
-    if m.saturated_wingbeats > r.max_saturated_wingbeats:
-        out.append(f"{m.saturated_wingbeats} wingbeats at a bound")
-    return tuple(out)
-
-
-def _check(spec: WingbeatRobustnessSpec, plant: TunablePlant) -> None:
-    for u in spec.parameters:
-        value = getattr(plant.base_params, u.field, None)
-        if not isinstance(value, float):
-            raise ConfigError(spec.source, f"parameters.{u.field}", f"not a float parameter of the {plant.robot}")
-        if u.relative and value == 0.0 and u.sigma > 0.0:
-            raise ConfigError(spec.source, f"parameters.{u.field}", "its value is 0: give an absolute {sigma: S}")
-
-
 def _sample(spec: WingbeatRobustnessSpec, plant: TunablePlant, gains: Any, index: int,
             seed: np.random.SeedSequence) -> WingbeatOutcome:
     rng = np.random.default_rng(seed)
     base = plant.base_params
-    drawn = {}
-    for u in spec.parameters:
-        nominal = getattr(base, u.field)
-        z = float(np.clip(rng.standard_normal(), -3.0, 3.0))
-        drawn[u.field] = nominal * (1.0 + u.sigma * z) if u.relative else nominal + u.sigma * z
+    drawn = draw_parameters(base, spec.parameters, rng)
     if spec.perturbations:
         p = spec.perturbations[int(rng.integers(len(spec.perturbations)))]
         kind, size = p.kind, float(rng.uniform(p.lo, p.hi))
@@ -213,7 +166,7 @@ def _sample(spec: WingbeatRobustnessSpec, plant: TunablePlant, gains: Any, index
         kind, size, start = "none", 0.0, plant.nominal.copy()
     m = measure_starts(plant, gains, start[None, :], [f"{kind} {size:.3g}"], spec.success,
                        dataclasses.replace(base, **drawn))[0]
-    violations = _violations(m, spec.success)
+    violations = tuple(what for what, _ in recovery_violations(m, spec.success))
     return WingbeatOutcome(index, drawn, (kind, size), m, not violations, violations)
 
 
@@ -223,7 +176,7 @@ def run_robustness(spec: WingbeatRobustnessSpec, plant: TunablePlant, gains: Any
     judged (None: the scenario's own design). ``mapper`` with ``remote`` (the spec's path,
     the gains file or None) flies chunks of samples on its workers, each loading the plant
     once: the same outcomes."""
-    _check(spec, plant)
+    check_uncertainty(spec.parameters, plant.base_params, plant.robot, spec.source, "parameters")
     if mapper is not None and remote is not None:
         chunks = [c for c in np.array_split(np.arange(spec.samples), 2 * getattr(mapper, "workers", 1)) if c.size]
         parts = mapper(remote_samples, [(*remote, int(c[0]), int(c[-1]) + 1, spec.samples) for c in chunks])

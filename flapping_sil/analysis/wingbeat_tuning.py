@@ -27,6 +27,7 @@ robot the linear optimum is a design the robot does not survive (docs/fourbar.md
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,7 +42,8 @@ from flapping_sil.config import ConfigError, build, load_yaml, param
 
 __all__ = ["CaseMeasures", "DesignFailed", "Evaluation", "GROUPS", "Recovery", "Requirements", "Search", "TunablePlant",
            "WingbeatTuneResult", "evaluate", "evaluate_remote", "linear_optimum", "load_requirements", "measure_cases",
-           "measure_starts", "tune_wingbeat"]
+           "measure_starts", "recovery_violations", "robust_models", "tune_wingbeat", "Uncertainty", "Robust",
+           "check_uncertainty", "draw_parameters", "parse_uncertainty", "scenario_path"]
 
 FloatArray = NDArray[np.float64]
 #: The state groups whose Bryson weights a candidate scales (both robots' designs).
@@ -107,6 +109,57 @@ class Search:
 
 
 @dataclass(frozen=True)
+class Uncertainty:
+    """One uncertain parameter of the robot's record: a 1-sigma, relative or absolute."""
+
+    field: str
+    sigma: float
+    relative: bool
+
+
+def parse_uncertainty(data: Any, source: str, key: str) -> tuple[Uncertainty, ...]:
+    """``{field: relative sigma, field: {sigma: absolute}, ...}``."""
+    if data is None:
+        return ()
+    if not isinstance(data, dict):
+        raise ConfigError(source, key, f"expected a mapping of parameter: 1-sigma, got {data!r}")
+    out = []
+    for name, value in data.items():
+        sigma, relative = (value["sigma"], False) if isinstance(value, dict) and set(value) == {"sigma"} else (value, True)
+        if isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or not sigma >= 0.0:
+            raise ConfigError(source, f"{key}.{name}", f"expected a 1-sigma >= 0 (relative) or {{sigma: S}} "
+                                                       f"(absolute), got {value!r}")
+        out.append(Uncertainty(str(name), float(sigma), relative))
+    return tuple(out)
+
+
+def check_uncertainty(uncertainty: Sequence[Uncertainty], base: Any, robot: str, source: str, key: str) -> None:
+    """ConfigError for a field the record has no float of, or a relative sigma on a value of 0."""
+    for u in uncertainty:
+        value = getattr(base, u.field, None)
+        if not isinstance(value, float):
+            raise ConfigError(source, f"{key}.{u.field}", f"not a float parameter of the {robot}")
+        if u.relative and value == 0.0 and u.sigma > 0.0:
+            raise ConfigError(source, f"{key}.{u.field}", "its value is 0: give an absolute {sigma: S}")
+
+
+def draw_parameters(base: Any, uncertainty: Sequence[Uncertainty], rng: np.random.Generator) -> dict[str, float]:
+    """One draw of the uncertain fields: normal, clipped at 3 sigma."""
+    drawn = {}
+    for u in uncertainty:
+        nominal = getattr(base, u.field)
+        z = float(np.clip(rng.standard_normal(), -3.0, 3.0))
+        drawn[u.field] = nominal * (1.0 + u.sigma * z) if u.relative else nominal + u.sigma * z
+    return drawn
+
+
+@dataclass(frozen=True)
+class Robust:
+    samples: int = param(0, lo=0, hi=100, doc="drawn models every candidate must also recover under (0: none)")
+    seed: int = param(0, lo=0, hi=2**63 - 1, doc="seed of the draws (the same models for every candidate)")
+
+
+@dataclass(frozen=True)
 class Requirements:
     source: str
     robot: str
@@ -115,24 +168,33 @@ class Requirements:
     recovery: Recovery
     cases: tuple[PerturbationSpec, ...]
     search: Search = field(default_factory=Search)
+    uncertainty: tuple[Uncertainty, ...] = ()
+    robust: Robust = field(default_factory=Robust)
+
+
+def scenario_path(data: dict, path: str | Path, what: str) -> Path:
+    """The ``scenario`` a tuning or robustness file names: a file (relative to it) or a shipped name."""
+    from flapping_sil.paths import resolve
+
+    scenario = data.get("scenario")
+    if not isinstance(scenario, str) or not scenario:
+        raise ConfigError(str(path), "scenario", f"name the scenario whose regulator is {what} (a file or a shipped "
+                                                 "name)")
+    return (resolve(scenario, Path(path).resolve().parent) if scenario.endswith((".yaml", ".yml"))
+            else resolve(f"scenarios/{scenario}.yaml"))
 
 
 def load_requirements(path: str | Path) -> Requirements:
-    """A wingbeat robot's tuning requirements (config/tuning/fourbar_hover.yaml is one)."""
-    from flapping_sil.paths import resolve
-
+    """A wingbeat robot's tuning requirements (config/tuning/fourbar_lqr.yaml is one)."""
     source = str(path)
     data = load_yaml(path)
-    known = {"robot", "scenario", "max_spectral_radius", "recovery", "cases", "search", "description"}
+    known = {"robot", "scenario", "max_spectral_radius", "recovery", "cases", "search", "uncertainty", "robust",
+             "description"}
     unknown = set(data) - known
     if unknown:
         raise ConfigError(source, sorted(unknown)[0], f"unknown key (known keys: {', '.join(sorted(known))})")
     robot = data.get("robot")
-    scenario = data.get("scenario")
-    if not isinstance(scenario, str) or not scenario:
-        raise ConfigError(source, "scenario", "name the scenario whose regulator is tuned (a file or a shipped name)")
-    scenario_path = (resolve(scenario, Path(path).resolve().parent) if scenario.endswith((".yaml", ".yml"))
-                     else resolve(f"scenarios/{scenario}.yaml"))
+    scenario = scenario_path(data, path, "tuned")
     rho = data.get("max_spectral_radius", 0.95)
     if isinstance(rho, bool) or not isinstance(rho, (int, float)) or not 0.0 < rho < 1.0:
         raise ConfigError(source, "max_spectral_radius", f"expected a number in (0, 1), got {rho!r}")
@@ -145,8 +207,12 @@ def load_requirements(path: str | Path) -> Requirements:
     recovery = build(Recovery, data.get("recovery") or {}, source, "recovery.")
     if recovery.settle_wingbeats > recovery.wingbeats:
         raise ConfigError(source, "recovery.settle_wingbeats", "must not exceed recovery.wingbeats")
-    return Requirements(source, str(robot), scenario_path, float(rho), recovery, specs,
-                        build(Search, data.get("search") or {}, source, "search."))
+    uncertainty = parse_uncertainty(data.get("uncertainty"), source, "uncertainty")
+    robust = build(Robust, data.get("robust") or {}, source, "robust.")
+    if robust.samples and not uncertainty:
+        raise ConfigError(source, "robust.samples", "draws models from the uncertainty: give uncertainty too")
+    return Requirements(source, str(robot), scenario, float(rho), recovery, specs,
+                        build(Search, data.get("search") or {}, source, "search."), uncertainty, robust)
 
 
 @dataclass(frozen=True)
@@ -187,10 +253,22 @@ def _settled(deviation: FloatArray, fraction: float) -> int | None:
     return last if last < deviation.size else None
 
 
+def _case_starts(plant: TunablePlant, req: Requirements) -> FloatArray:
+    return np.array([perturb(plant.nominal, plant.body_index, c.kind, c.size) for c in req.cases])
+
+
 def measure_cases(plant: TunablePlant, gains: Any, req: Requirements) -> tuple[CaseMeasures, ...]:
     """Fly every case in one batch from the set point's perturbed orbit; its measures."""
-    starts = np.array([perturb(plant.nominal, plant.body_index, c.kind, c.size) for c in req.cases])
-    return measure_starts(plant, gains, starts, [_case_name(c) for c in req.cases], req.recovery)
+    return measure_starts(plant, gains, _case_starts(plant, req), [_case_name(c) for c in req.cases], req.recovery)
+
+
+def robust_models(plant: TunablePlant, req: Requirements) -> list[Any]:
+    """The ``robust.samples`` parameter records every candidate must also recover under,
+    drawn from ``uncertainty`` (the same for every candidate: the search stays deterministic)."""
+    check_uncertainty(req.uncertainty, plant.base_params, plant.robot, req.source, "uncertainty")
+    rng = np.random.default_rng(req.robust.seed)
+    return [dataclasses.replace(plant.base_params, **draw_parameters(plant.base_params, req.uncertainty, rng))
+            for _ in range(req.robust.samples)]
 
 
 def measure_starts(plant: TunablePlant, gains: Any, starts: FloatArray, names: Sequence[str], recovery: Recovery,
@@ -221,6 +299,27 @@ def _excess(value: float, limit: float) -> float:
     return min(10.0, (value - limit) / limit) if value > limit else 0.0
 
 
+def recovery_violations(m: CaseMeasures, r: Recovery) -> list[tuple[str, float]]:
+    """What a recovery breaks of ``r``: (what, its excess over the limit, relative; a fall 10)."""
+    if m.fell:
+        return [("falls", 10.0)]
+    out = []
+    settled = r.wingbeats + 1 if m.settled_wingbeat is None else m.settled_wingbeat
+    if settled > r.settle_wingbeats:
+        out.append(("not settled" if m.settled_wingbeat is None
+                    else f"settled after {settled} wingbeats > {r.settle_wingbeats}", _excess(settled, r.settle_wingbeats)))
+    if m.final_attitude_deg > r.final_attitude_deg:
+        out.append((f"final attitude error {m.final_attitude_deg:.3f}° > {r.final_attitude_deg:g}°",
+                    _excess(m.final_attitude_deg, r.final_attitude_deg)))
+    if m.final_position_m > r.final_position_m:
+        out.append((f"final position error {m.final_position_m:.4f} m > {r.final_position_m:g} m",
+                    _excess(m.final_position_m, r.final_position_m)))
+    if m.saturated_wingbeats > r.max_saturated_wingbeats:
+        out.append((f"a command at its bound in {m.saturated_wingbeats} wingbeats > {r.max_saturated_wingbeats}",
+                    min(10.0, (m.saturated_wingbeats - r.max_saturated_wingbeats) / (r.max_saturated_wingbeats + 1))))
+    return out
+
+
 def evaluate(plant: TunablePlant, req: Requirements, log_scales: FloatArray) -> Evaluation:
     """One candidate designed, flown from every case and judged (module docstring)."""
     z = np.asarray(log_scales, dtype=float)
@@ -229,32 +328,21 @@ def evaluate(plant: TunablePlant, req: Requirements, log_scales: FloatArray) -> 
     except DesignFailed as exc:
         return Evaluation(z, math.nan, (), (f"no design: {exc}",), 20.0)
     cases = measure_cases(plant, gains, req)
-    r = req.recovery
     violations, excess = [], 0.0
     if rho > req.max_spectral_radius:
         violations.append(f"spectral radius {rho:.4f} > {req.max_spectral_radius:g}")
         excess += _excess(rho, req.max_spectral_radius)
     for m in cases:
-        if m.fell:
-            violations.append(f"{m.case}: falls")
-            excess += 10.0
-            continue
-        settled = r.wingbeats + 1 if m.settled_wingbeat is None else m.settled_wingbeat
-        if settled > r.settle_wingbeats:
-            violations.append(f"{m.case}: " + ("not settled" if m.settled_wingbeat is None
-                                                else f"settled after {settled} wingbeats > {r.settle_wingbeats}"))
-            excess += _excess(settled, r.settle_wingbeats)
-        if m.final_attitude_deg > r.final_attitude_deg:
-            violations.append(f"{m.case}: final attitude error {m.final_attitude_deg:.3f}° "
-                              f"> {r.final_attitude_deg:g}°")
-            excess += _excess(m.final_attitude_deg, r.final_attitude_deg)
-        if m.final_position_m > r.final_position_m:
-            violations.append(f"{m.case}: final position error {m.final_position_m:.4f} m > {r.final_position_m:g} m")
-            excess += _excess(m.final_position_m, r.final_position_m)
-        if m.saturated_wingbeats > r.max_saturated_wingbeats:
-            violations.append(f"{m.case}: a command at its bound in {m.saturated_wingbeats} wingbeats "
-                              f"> {r.max_saturated_wingbeats}")
-            excess += min(10.0, (m.saturated_wingbeats - r.max_saturated_wingbeats) / (r.max_saturated_wingbeats + 1))
+        for what, over in recovery_violations(m, req.recovery):
+            violations.append(f"{m.case}: {what}")
+            excess += over
+    if req.robust.samples:
+        starts = _case_starts(plant, req)
+        for k, params in enumerate(robust_models(plant, req)):
+            for m in measure_starts(plant, gains, starts, [_case_name(c) for c in req.cases], req.recovery, params):
+                for what, over in recovery_violations(m, req.recovery):
+                    violations.append(f"model {k + 1}: {m.case}: {what}")
+                    excess += over
     cost = rho if not violations else 1.0 + excess
     return Evaluation(z, rho, cases, tuple(violations), cost)
 
@@ -293,6 +381,7 @@ def tune_wingbeat(plant: TunablePlant, req: Requirements, seed: int = 1, generat
     each generation's candidates elsewhere; without it, here, one after another (each
     candidate's cases fly in parallel over the cores)."""
     d = req.search.decades
+    robust_models(plant, req)                 # a bad uncertainty is refused before the search
     seen: list[Evaluation] = []
 
     def generation(zs: FloatArray) -> FloatArray:

@@ -158,7 +158,11 @@ def _run_wingbeat_tune(requirements: Path, out: Path, seed: int, generations: in
             f"({', '.join(wt.GROUPS)}) as log10 scales of Bryson's, searched within ±{req.search.decades:g} decades: "
             f"{result.evaluations} candidates in {result.generations} generations (differential evolution, seed "
             f"{seed}); each designed on the linearised wingbeat map and flown from every case in the batch loop "
-            f"({r.wingbeats} wingbeats).")
+            f"({r.wingbeats} wingbeats)"
+            + (f", and again under each of {req.robust.samples} models drawn from the uncertainty ("
+               + ", ".join(f"{u.field} ±{u.sigma:.0%}" if u.relative else f"{u.field} ±{u.sigma:g}"
+                           for u in req.uncertainty) + f"; seed {req.robust.seed})" if req.robust.samples else "")
+            + ".")
     legend = (f"From each case: settled after (wingbeats; required by {r.settle_wingbeats}) / final attitude error "
               f"(≤ {r.final_attitude_deg:g}°) / final position error (≤ {1e3 * r.final_position_m:g} mm) / "
               "wingbeats "
