@@ -43,7 +43,7 @@ from flapping_sil.config import ConfigError, build, load_yaml, param
 __all__ = ["CaseMeasures", "DesignFailed", "Evaluation", "GROUPS", "Recovery", "Requirements", "Search", "TunablePlant",
            "WingbeatTuneResult", "evaluate", "evaluate_remote", "linear_optimum", "load_requirements", "measure_cases",
            "measure_starts", "recovery_violations", "robust_models", "tune_wingbeat", "Uncertainty", "Robust",
-           "check_uncertainty", "draw_parameters", "parse_uncertainty", "scenario_path"]
+           "check_uncertainty", "describe_uncertainty", "draw_parameters", "parse_uncertainty", "scenario_path"]
 
 FloatArray = NDArray[np.float64]
 #: The state groups whose Bryson weights a candidate scales (both robots' designs).
@@ -141,6 +141,12 @@ def check_uncertainty(uncertainty: Sequence[Uncertainty], base: Any, robot: str,
             raise ConfigError(source, f"{key}.{u.field}", f"not a float parameter of the {robot}")
         if u.relative and value == 0.0 and u.sigma > 0.0:
             raise ConfigError(source, f"{key}.{u.field}", "its value is 0: give an absolute {sigma: S}")
+
+
+def describe_uncertainty(uncertainty: Sequence[Uncertainty]) -> str:
+    """``inertia_yy ±10%, shoulder_height ±0.002``: for reports."""
+    return ", ".join(f"{u.field} ±{u.sigma:.0%}" if u.relative else f"{u.field} ±{u.sigma:g}"
+                     for u in uncertainty) or "none"
 
 
 def draw_parameters(base: Any, uncertainty: Sequence[Uncertainty], rng: np.random.Generator) -> dict[str, float]:

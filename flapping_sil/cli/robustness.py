@@ -141,6 +141,7 @@ def _run_wingbeat_robustness(spec_path: Path, out: Path, samples: int | None, sc
     from dataclasses import asdict, replace
 
     from flapping_sil.analysis import wingbeat_robustness as wr
+    from flapping_sil.analysis.wingbeat_tuning import describe_uncertainty
     from flapping_sil.engine.wingbeat_run import load_tunable_plant
 
     spec = wr.load_spec(spec_path)
@@ -187,8 +188,7 @@ def _run_wingbeat_robustness(spec_path: Path, out: Path, samples: int | None, sc
         worst_rows.append(f"| {o.index} | {o.perturbation[0]} {o.perturbation[1]:+.3g} | {'; '.join(o.violations)} | "
                           f"{drawn} | [{scenario_name}]({scenario_name}) |")
     s = spec.success
-    uncertainty = ", ".join(f"{u.field} ±{u.sigma:.0%}" if u.relative else f"{u.field} ±{u.sigma:g}"
-                            for u in spec.parameters) or "none"
+    uncertainty = describe_uncertainty(spec.parameters)
     starts = ", ".join(f"{p.kind} [{p.lo:g}, {p.hi:g}]" for p in spec.perturbations) or "none"
     report = "\n".join([
         f"# flapping-sil robustness: {spec.source}", "",

@@ -129,7 +129,7 @@ def _run_wingbeat_tune(requirements: Path, out: Path, seed: int, generations: in
     with open_mapper(scheduler, "candidates' designs and flights") as mapper:
         result = wt.tune_wingbeat(plant, req, seed=seed, generations=generations, population=population,
                                   mapper=mapper, remote=(str(Path(requirements).resolve()),))
-    designs = (("scenario's", result.shipped), ("Eq. 5 alone (the box's least spectral radius)", result.linear),
+    designs = (("scenario's", result.shipped), ("spectral radius alone (Vejdani Eq. 5's objective)", result.linear),
                ("tuned", result.best))
     rows = [f"| {name} | {_scales_text(e.log_scales)} | {e.spectral_radius:.4f} | "
             + ("yes" if e.meets else "no: " + "; ".join(e.violations)) + " |" for name, e in designs]
@@ -159,9 +159,8 @@ def _run_wingbeat_tune(requirements: Path, out: Path, seed: int, generations: in
             f"{result.evaluations} candidates in {result.generations} generations (differential evolution, seed "
             f"{seed}); each designed on the linearised wingbeat map and flown from every case in the batch loop "
             f"({r.wingbeats} wingbeats)"
-            + (f", and again under each of {req.robust.samples} models drawn from the uncertainty ("
-               + ", ".join(f"{u.field} ±{u.sigma:.0%}" if u.relative else f"{u.field} ±{u.sigma:g}"
-                           for u in req.uncertainty) + f"; seed {req.robust.seed})" if req.robust.samples else "")
+            + (f", and again under each of {req.robust.samples} models drawn from the uncertainty "
+               f"({wt.describe_uncertainty(req.uncertainty)}; seed {req.robust.seed})" if req.robust.samples else "")
             + ".")
     legend = (f"From each case: settled after (wingbeats; required by {r.settle_wingbeats}) / final attitude error "
               f"(≤ {r.final_attitude_deg:g}°) / final position error (≤ {1e3 * r.final_position_m:g} mm) / "
