@@ -251,3 +251,29 @@ def test_a_stop_signal_during_a_start_failure_report_ends_it_quietly():
         stopper.join()
         if rclpy.ok():
             rclpy.shutdown()
+
+
+def test_a_stop_inside_the_reports_graph_query_ends_it_quietly(monkeypatch):
+    """The shutdown landing inside the wait's graph query (seen in CI: the publisher's
+    handle destroyed under ``topic_name``, InvalidHandle, not an RCLError): no traceback."""
+    import rclpy
+
+    from flapping_sil.nodes import common
+
+    real = common.matched_everyone
+    calls = []
+
+    def stop_then_query(node, publisher) -> bool:
+        calls.append(1)
+        rclpy.shutdown()
+        return real(node, publisher)
+
+    monkeypatch.setattr(common, "matched_everyone", stop_then_query)
+    monkeypatch.setattr(common, "FAILURE_REPORT_WAIT_S", 0.3)      # soon at the matching check
+    rclpy.init()
+    try:
+        common._report_start_failure("flapping-sil-mocap_node", "configuration error: a test")
+    finally:
+        if rclpy.ok():
+            rclpy.shutdown()
+    assert calls

@@ -461,7 +461,7 @@ def _report_start_failure(program: str, message: str) -> None:
         array.header.stamp = node.get_clock().now().to_msg()
         pub.publish(array)
         flush(pub, timeout_s=FAILURE_REPORT_WAIT_S)
-    except _impl.RCLError:
+    except (_impl.RCLError, _impl.InvalidHandle):   # the latter: the shutdown destroyed the publisher mid-call
         if rclpy.ok():
             raise                        # not a stop mid-report: a real middleware failure
     finally:
