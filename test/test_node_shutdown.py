@@ -277,3 +277,23 @@ def test_a_stop_inside_the_reports_graph_query_ends_it_quietly(monkeypatch):
         if rclpy.ok():
             rclpy.shutdown()
     assert calls
+
+
+CRASHING_NODE = textwrap.dedent("""
+    import ctypes, sys
+    from rclpy.node import Node
+    from flapping_sil.nodes import common
+
+    class Crashing(Node):
+        def __init__(self):
+            super().__init__("crashing_node")
+            ctypes.string_at(0)                # a fault in compiled code
+
+    sys.exit(common.run_node(Crashing))
+""")
+
+
+def test_a_node_that_crashes_in_compiled_code_says_where():
+    done = subprocess.run([sys.executable, "-c", CRASHING_NODE], capture_output=True, text=True, timeout=60)
+    assert done.returncode == -signal.SIGSEGV
+    assert "Segmentation fault" in done.stderr and "__init__" in done.stderr, done.stderr

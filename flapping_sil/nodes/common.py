@@ -317,6 +317,7 @@ def run_node(factory: Callable[[], Node]) -> int:
     from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
 
     name = Path(sys.argv[0]).stem
+    faulthandler.enable()        # a crash in compiled code (seen once in CI: a plant's SIGSEGV at start) says where
     try:
         rclpy.init(args=sys.argv)
     except _impl.RCLError as exc:
